@@ -151,9 +151,15 @@ def flower_mesh(centre: np.ndarray, facing: np.ndarray, rng: np.random.Generator
     return trimesh.Trimesh(vertices, faces, process=False)
 
 
-def _hang(mesh: trimesh.Trimesh, at: np.ndarray, tilt: np.ndarray, spin: float) -> trimesh.Trimesh:
-    """Place a berry-frame mesh (calyx at origin, tip along -z) at `at`, its axis tilted by the small
-    vector `tilt` (rad about x and y) and spun by `spin` (rad) about its axis."""
+def hang_pose(rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """How a berry hangs from its pedicel: (tilt (2,) rad about x and y, about 14° sd each; spin rad)."""
+    tilt = rng.normal(0.0, 0.25, 2)
+    return tilt, float(rng.uniform(0, 2 * np.pi))
+
+
+def hang(mesh: trimesh.Trimesh, at: np.ndarray, tilt: np.ndarray, spin: float) -> trimesh.Trimesh:
+    """Place a berry-frame mesh (calyx at origin, tip along -z) at `at` (m, world frame), its axis
+    tilted by the small vector `tilt` (rad about x and y) and spun by `spin` (rad) about its axis."""
     rot = trimesh.transformations.euler_matrix(tilt[0], tilt[1], spin, "sxyz")[:3, :3]
     return trimesh.Trimesh(mesh.vertices @ rot.T + at, mesh.faces, process=False)
 
@@ -180,10 +186,9 @@ def truss(rng: np.random.Generator, crown: np.ndarray, edge_y: float, edge_z: fl
         calyx[1] = edge_y + o * max(o * (calyx[1] - edge_y), 0.025)   # fruit hangs clear of the gutter wall
         plant.stems.append(tube(bezier(end, end + [0, 0, -0.005], calyx + [0, 0, 0.012], calyx, 5),
                                 0.0012, 4))
-        tilt = rng.normal(0.0, 0.25, 2)
-        spin = rng.uniform(0, 2 * np.pi)
-        plant.berries.append((_hang(berry_mesh(shape), calyx, tilt, spin), material))
-        plant.stems.append(_hang(calyx_mesh(shape.length * shape.width_ratio / 2, rng), calyx, tilt, spin))
+        tilt, spin = hang_pose(rng)
+        plant.berries.append((hang(berry_mesh(shape), calyx, tilt, spin), material))
+        plant.stems.append(hang(calyx_mesh(shape.length * shape.width_ratio / 2, rng), calyx, tilt, spin))
     if rng.random() < 0.35:
         a = rng.uniform(0, 2 * np.pi)
         head = end + [0.03 * np.cos(a), o * 0.01, rng.uniform(-0.02, 0.01)]

@@ -4,14 +4,17 @@ plot and normal-change-rate pictures for any set of cameras or recordings.
     berrysense evaluate-shape --camera truth --camera emulated://paper?reflectance=0 \\
         --camera emulated://dcam710 --camera emulated://d435 --seed 0 --start 1.0 --step 0.2 --stops 21
 
-The work is done by segmentation.shape_eval (evaluate_shape, write_report).
+The work is done by segmentation.shape_eval (evaluate_shape, write_report). Besides the paper's table, the
+ratios to the simulated sensor are given per distance band (--distance-bands), as a sensor's shape
+fidelity depends on how far the berries are.
 """
 from __future__ import annotations
 
 import argparse
 
 from segmentation.shape import OutlierFilter
-from segmentation.shape_eval import evaluate_shape, format_table, stop_positions, write_report
+from segmentation.shape_eval import (DISTANCE_BANDS, distance_bands, evaluate_shape, format_report, stop_positions,
+                                     write_report)
 from sensors.arguments import COUNT, FRACTION, NON_NEGATIVE, POSITIVE, SEED, number
 from sensors.outputs import check_output_folder, input_paths, staged_folder
 
@@ -36,6 +39,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-occluded", type=FRACTION, default=OutlierFilter.max_occluded, metavar="F",
                         help="skip berries whose outline something nearer hides over more than this fraction "
                              f"(default {OutlierFilter.max_occluded}; 1 keeps every berry)")
+    parser.add_argument("--distance-bands", type=POSITIVE, nargs="+", default=list(DISTANCE_BANDS), metavar="M",
+                        help="edges (m, increasing) of the distance bands the ratios are also given by "
+                             f"(default {' '.join(f'{e:g}' for e in DISTANCE_BANDS)})")
     parser.add_argument("--full-scans", action="store_true",
                         help="sources are complete 3D scans: fit whole ellipsoids, not half ones")
     parser.add_argument("--out", default="shape-eval", metavar="DIR",
@@ -47,6 +53,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.camera:
         raise ValueError("name at least one source with --camera URI (or camera = [...] in --config)")
+    distance_bands(args.distance_bands)                   # bad edges are refused before any frame
     inputs = input_paths(args.camera, args.config)
     check_output_folder(args.out, inputs, args.overwrite, "--out")
     positions = stop_positions(args.start, args.step, args.stops)
@@ -55,8 +62,8 @@ def run(args: argparse.Namespace) -> int:
                              params=OutlierFilter(min_points=args.min_points, max_occluded=args.max_occluded),
                              progress=not args.quiet)
     with staged_folder(args.out, inputs, args.overwrite, "--out") as folder:
-        paths = [folder.final(p) for p in write_report(results, folder.path)]
-    print(format_table(results), end="")
+        paths = [folder.final(p) for p in write_report(results, folder.path, args.distance_bands)]
+    print(format_report(results, args.distance_bands), end="")
     for path in paths:
         print(path)
     return 0

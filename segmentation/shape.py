@@ -645,12 +645,15 @@ def berry_instances(frame: RGBDFrame, mask: Optional[np.ndarray] = None, classes
 @dataclass(frozen=True)
 class BerryShape:
     """Shape indicators of one berry: roundness, normalised radii (3,) smallest first, SH power
-    spectrum (degree+1,), and the number of points they came from."""
+    spectrum (degree+1,), the number of points they came from, and the berry's distance: the median
+    depth of those points (m, along the optical axis), on which a sensor's resolution of its relief
+    depends."""
 
     roundness: float
     radii: np.ndarray
     spectrum: np.ndarray
     points: int
+    distance: float = float("nan")
 
 
 def describe_berry(berry: np.ndarray | BerryView, half: bool = True, degree: int = 10,
@@ -662,4 +665,5 @@ def describe_berry(berry: np.ndarray | BerryView, half: bool = True, degree: int
     seen = _as_points(berry.points if isinstance(berry, BerryView) else berry, minimum=10, what="berry points")
     e = berry_ellipsoid(seen, half, silhouette=silhouette, margin=margin, surface=surface)
     return BerryShape(roundness=_roundness(seen, e, margin, reading), radii=_unit_radii(e.radii),
-                      spectrum=_spectrum(_completed(seen, e), degree), points=len(seen))
+                      spectrum=_spectrum(_completed(seen, e), degree), points=len(seen),
+                      distance=float(np.median(seen[:, 2])))

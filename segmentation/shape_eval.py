@@ -3,7 +3,7 @@
     from segmentation.shape_eval import evaluate_shape, write_report
     results = evaluate_shape(["truth", "emulated://paper?reflectance=0", "emulated://d435"],
                              positions=[1.0, 1.2, 1.4], seed=0)
-    write_report(results, "shape-eval/")     # table.md, table.csv, spectral_profile.png, normal_change_*.png
+    write_report(results, "shape-eval/")     # table.md, table.csv, by_distance.csv, spectral_profile.png, …
 
 A source is a camera URI (`emulated://…`, `replay://…`, a real device) or `truth` — the noise-free
 truth depth of an emulated camera (`truth` alone means emulated://paper's, `truth:URI` another's).
@@ -125,13 +125,14 @@ class SourceShapes:
     def paper(self) -> Optional[str]:
         return paper_counterpart(self.source, self.model)
 
-    def relative_to(self, reference: "SourceShapes") -> tuple[float, float, int]:
+    def relative_to(self, reference: "SourceShapes", near: float = 0.0,
+                    far: float = float("inf")) -> tuple[float, float, int]:
         """(mean roundness, mean smallest normalised radius) over those of `reference`, both taken on
-        the berries the two sources measured alike (same stop, same berry), and how many there are.
-        NaN ratios when they share none."""
+        the berries the two sources measured alike (same stop, same berry) whose distance in the
+        reference lies in [near, far) metres, and how many there are. NaN ratios when they share none."""
         mine = dict(zip(self.keys, self.berries))
         theirs = dict(zip(reference.keys, reference.berries))
-        common = [k for k in mine if k in theirs]
+        common = [k for k in mine if k in theirs and near <= theirs[k].distance < far]
         if not common:
             return float("nan"), float("nan"), 0
         ratio = [np.mean([getattr(d[k], "roundness") for k in common]) for d in (mine, theirs)]
@@ -247,6 +248,59 @@ def table_rows(results: Sequence[SourceShapes]) -> list[dict]:
     return rows
 
 
+# Band edges (m) the table splits berries by: how much relief a sensor resolves depends on distance (a
+# D435's disparity across a berry's depth falls from about 2 px at 0.4 m to 0.5 px at 0.8 m), and a
+# rig's own distances decide which band its figures belong to.
+DISTANCE_BANDS = (0.3, 0.6, 0.9, 1.2)
+
+
+def distance_bands(edges: Sequence[float] = DISTANCE_BANDS) -> list[tuple[float, float]]:
+    """[near, far) bands (m) from increasing edges (m): below the first, between each pair, beyond the last."""
+    edges = [float(e) for e in edges]
+    if not all(np.isfinite(e) and e > 0 for e in edges) or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise ValueError(f"distance band edges {edges} must be positive distances in metres, each larger "
+                         "than the one before (e.g. 0.3 0.6 0.9)")
+    bounds = [0.0, *edges, float("inf")]
+    return list(zip(bounds, bounds[1:]))
+
+
+def distance_rows(results: Sequence[SourceShapes], edges: Sequence[float] = DISTANCE_BANDS) -> list[dict]:
+    """Per source and distance band holding berries of the reference: the ratios of table_rows on the
+    berries of that band (their distance as the reference measured it). Empty without a reference."""
+    ref = reference(results)
+    if ref is None:
+        return []
+    rows = []
+    for near, far in distance_bands(edges):
+        if not any(near <= b.distance < far for b in ref.berries):
+            continue
+        for r in results:
+            ratio_r, ratio_small, common = r.relative_to(ref, near, far)
+            rows.append({"source": r.source.name, "near": near, "far": far, "common_berries": common,
+                         "roundness_ratio": ratio_r, "smallest_radius_ratio": ratio_small})
+    return rows
+
+
+def _band(near: float, far: float) -> str:
+    return f"≥ {near:g} m" if not np.isfinite(far) else f"< {far:g} m" if near == 0 else f"{near:g}–{far:g} m"
+
+
+def format_distance_table(results: Sequence[SourceShapes], edges: Sequence[float] = DISTANCE_BANDS) -> str:
+    """The ratios ×R / ×r₁ of format_table per distance band, as Markdown ('' without a reference)."""
+    rows = distance_rows(results, edges)
+    if not rows:
+        return ""
+    bands = list(dict.fromkeys((r["near"], r["far"]) for r in rows))
+    lines = ["| source | " + " | ".join(f"{_band(*b)}: berries, ×R / ×r₁" for b in bands) + " |",
+             "|---|" + "---|" * len(bands)]
+    for source in dict.fromkeys(r["source"] for r in rows):
+        cells = [f"{r['common_berries']}, {_ratio(r['roundness_ratio'])} / {_ratio(r['smallest_radius_ratio'])}"
+                 for r in rows if r["source"] == source]
+        lines.append(f"| {source} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n\nBy distance: the same ratios on the berries at each distance from the camera " \
+                              "(the reference's median depth of the berry).\n"
+
+
 def _ratio(v: Optional[float]) -> str:
     return "—" if v is None or not np.isfinite(v) else f"×{v:.2f}"
 
@@ -275,12 +329,19 @@ def format_table(results: Sequence[SourceShapes]) -> str:
     return "\n".join(lines) + "\n" + note
 
 
+def format_report(results: Sequence[SourceShapes], edges: Sequence[float] = DISTANCE_BANDS) -> str:
+    """table.md: the shape table, then its ratios by distance."""
+    by_distance = format_distance_table(results, edges)
+    return format_table(results) + ("\n" + by_distance if by_distance else "")
+
+
+def _csv_number(v: Optional[float]) -> str:
+    return "" if v is None or not np.isfinite(v) else f"{v:.4f}"
+
+
 def write_table_csv(results: Sequence[SourceShapes], path: str | Path) -> Path:
     path = Path(path)
-
-    def num(v: Optional[float]) -> str:
-        return "" if v is None or not np.isfinite(v) else f"{v:.4f}"
-
+    num = _csv_number
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["source", "frames", "berries", "roundness_mean", "roundness_sd",
@@ -346,16 +407,32 @@ def plot_normal_change(result: SourceShapes, path: str | Path, vmax: float = 0.1
     return Path(path)
 
 
-def write_report(results: Sequence[SourceShapes], out_dir: str | Path) -> list[Path]:
-    """Write table.md, table.csv, spectral_profile.png and one normal_change_<n>.png per source into
-    out_dir (created if missing); returns the paths written."""
+def write_distance_csv(results: Sequence[SourceShapes], path: str | Path,
+                       edges: Sequence[float] = DISTANCE_BANDS) -> Path:
+    path = Path(path)
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["source", "near_m", "far_m", "common_berries", "roundness_ratio", "smallest_radius_ratio"])
+        for row in distance_rows(results, edges):
+            writer.writerow([row["source"], f"{row['near']:g}", f"{row['far']:g}", row["common_berries"],
+                             _csv_number(row["roundness_ratio"]), _csv_number(row["smallest_radius_ratio"])])
+    return path
+
+
+def write_report(results: Sequence[SourceShapes], out_dir: str | Path,
+                 edges: Sequence[float] = DISTANCE_BANDS) -> list[Path]:
+    """Write table.md (format_report), table.csv, by_distance.csv, spectral_profile.png and one
+    normal_change_<n>.png per source into out_dir (created if missing); returns the paths written.
+    edges: the distance bands' edges (m)."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; give a folder for the report")
     out.mkdir(parents=True, exist_ok=True)
     table = out / "table.md"
-    table.write_text(format_table(results))
-    paths = [table, write_table_csv(results, out / "table.csv"), plot_spectra(results, out / "spectral_profile.png")]
+    table.write_text(format_report(results, edges))
+    paths = [table, write_table_csv(results, out / "table.csv"),
+             write_distance_csv(results, out / "by_distance.csv", edges),
+             plot_spectra(results, out / "spectral_profile.png")]
     for i, r in enumerate(results):
         picture = plot_normal_change(r, out / f"normal_change_{i}_{_slug(r.source.name)}.png")
         if picture is not None:

@@ -194,7 +194,9 @@ def cases(w) -> list[tuple[str, list[str], int]]:
         ["segment", "--camera", CAM, "--step", "inf"],
         ["export", r, "--stop", "-1", "--out", t("x1")], ["export", r, "--stop", "nan", "--out", t("x2")],
         ["evaluate-shape", "--camera", CAM, "--stops", "0"], ["evaluate-shape", "--camera", CAM, "--step", "0"],
-        ["evaluate-shape", "--camera", CAM, "--degree", "99"])
+        ["evaluate-shape", "--camera", CAM, "--degree", "99"],
+        ["evaluate-shape", "--camera", CAM, "--distance-bands", "nan"],
+        ["evaluate-shape", "--camera", CAM, "--distance-bands", "0.6", "0.3"])
     add("option given twice", 2,
         ["render", "--camera", "emulated://paper?seed=1&seed=2", "--out", t("tw1")],
         ["render", "--camera", "emulated://paper?at=1", "--at", "2", "--out", t("tw2")],

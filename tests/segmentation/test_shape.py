@@ -264,6 +264,7 @@ def test_berry_instances_from_truth_and_from_a_mask():
     assert describe_berry(truth, half=True, reading="tolerance").roundness > 0.95
     shape = describe_berry(truth, half=True)
     assert 0.85 < shape.roundness < 0.96 and shape.spectrum.shape == (11,)
+    assert shape.distance == pytest.approx(np.median(truth.points[:, 2])) and 0.38 < shape.distance < 0.40
     np.testing.assert_allclose(shape.radii, np.full(3, 1 / np.sqrt(3)), atol=0.03)   # a sphere
     assert describe_berry(berries[3], half=True).roundness < shape.roundness
 

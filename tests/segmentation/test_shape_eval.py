@@ -3,9 +3,10 @@ import numpy as np
 import pytest
 
 from recordings import SessionWriter
-from segmentation.shape import OutlierFilter
-from segmentation.shape_eval import (PAPER, evaluate_shape, format_table, paper_counterpart, parse_source,
-                                     source_frames, stop_positions, table_rows, write_report)
+from segmentation.shape import BerryShape, OutlierFilter
+from segmentation.shape_eval import (PAPER, ShapeSource, SourceShapes, distance_bands, distance_rows, evaluate_shape,
+                                     format_report, format_table, paper_counterpart, parse_source, source_frames,
+                                     stop_positions, table_rows, write_report)
 from sensors.cli import main
 
 CAMERA = "emulated://paper?row=4&depth=436x265"          # a short row, half the paper's resolution
@@ -59,16 +60,55 @@ def test_table_puts_the_papers_figures_beside_ours(results):
     assert f"×{rows[0]['roundness_ratio']:.2f}" in text and "×1.54" in text
 
 
+def _shapes(name, uri, berries):
+    """A SourceShapes of berries given as {(stop, id): (distance m, roundness, smallest radius)}."""
+    out = SourceShapes(ShapeSource(name, uri))
+    for key, (distance, r, small) in berries.items():
+        out.keys.append(key)
+        out.berries.append(BerryShape(r, np.array([small, 0.5, 0.7]), np.zeros(3), 100, distance))
+    return out
+
+
+def test_ratios_by_distance_split_the_berries_by_the_references_distance():
+    ref = _shapes("paper", "emulated://paper?reflectance=0",
+                  {(0, 1): (0.45, 0.8, 0.4), (0, 2): (0.47, 0.6, 0.4), (1, 3): (0.78, 0.7, 0.5)})
+    # The sensor's own distances differ (it blends a berry into the leaves behind): the band is the reference's.
+    stereo = _shapes("d435", "emulated://d435",
+                     {(0, 1): (0.52, 0.4, 0.2), (0, 2): (0.70, 0.6, 0.3), (1, 3): (0.79, 0.35, 0.1), (2, 4): (0.4, 0.1, 0.1)})
+    near = stereo.relative_to(ref, 0.3, 0.6)
+    assert near == pytest.approx(((0.4 + 0.6) / (0.8 + 0.6), 0.25 / 0.4, 2))
+    assert stereo.relative_to(ref, 0.6, 0.9) == pytest.approx((0.5, 0.2, 1))
+    assert stereo.relative_to(ref)[2] == 3 and np.isnan(stereo.relative_to(ref, 0.9, 1.2)[0])
+    rows = distance_rows([ref, stereo], edges=(0.3, 0.6, 0.9))
+    assert [(r["source"], r["near"], r["far"], r["common_berries"]) for r in rows] == [
+        ("paper", 0.3, 0.6, 2), ("d435", 0.3, 0.6, 2), ("paper", 0.6, 0.9, 1), ("d435", 0.6, 0.9, 1)]
+    text = format_report([ref, stereo], edges=(0.3, 0.6, 0.9))
+    assert text.startswith(format_table([ref, stereo]))
+    assert "0.3–0.6 m: berries, ×R / ×r₁" in text and "| d435 | 2, ×0.71 / ×0.62 | 1, ×0.50 / ×0.20 |" in text
+    assert "< 0.3 m" not in text                           # bands without reference berries are left out
+    assert distance_rows([stereo]) == [] and format_report([stereo]) == format_table([stereo])
+
+
+def test_distance_bands_cover_every_distance_and_refuse_bad_edges():
+    assert distance_bands((0.3, 0.6)) == [(0.0, 0.3), (0.3, 0.6), (0.6, float("inf"))]
+    for edges in ((0.6, 0.3), (0.3, 0.3), (0.0, 0.5), (float("nan"),), (0.3, float("inf"))):
+        with pytest.raises(ValueError, match="each larger"):
+            distance_bands(edges)
+
+
 def test_report_writes_table_and_pictures(results, tmp_path):
     paths = write_report(results, tmp_path / "report")
     names = sorted(p.name for p in paths)
-    assert "table.md" in names and "table.csv" in names and "spectral_profile.png" in names
+    assert {"table.md", "table.csv", "by_distance.csv", "spectral_profile.png"} <= set(names)
     pictures = [p for p in paths if p.name.startswith("normal_change_")]
     assert len(pictures) == 2
     for p in paths:
         assert p.stat().st_size > 0
     assert (tmp_path / "report" / "spectral_profile.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len((tmp_path / "report" / "table.csv").read_text().splitlines()) == 3
+    by_distance = (tmp_path / "report" / "by_distance.csv").read_text().splitlines()
+    assert by_distance[0].startswith("source,near_m,far_m") and len(by_distance) == 1 + len(distance_rows(results))
+    assert len(by_distance) >= 3                            # both sources in at least one band
     (tmp_path / "file").write_text("x")
     with pytest.raises(ValueError, match="is a file"):
         write_report(results, tmp_path / "file")
@@ -125,6 +165,8 @@ def test_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert main(["evaluate-shape", "--camera", CAMERA, "--stops", "0", "--out", str(out)]) == 2
     assert main(["evaluate-shape", "--camera", CAMERA, "--max-occluded", "2", "--out", str(out)]) == 2
     assert "--max-occluded" in capsys.readouterr().err
+    assert main(["evaluate-shape", "--camera", CAMERA, "--distance-bands", "0.6", "0.3", "--out", str(out)]) == 2
+    assert "each larger than the one before" in capsys.readouterr().err
     assert main(["evaluate-shape", "--out", str(out)]) == 2
     assert "--camera" in capsys.readouterr().err
 
