@@ -26,7 +26,7 @@ from sensors.errors import BackendUnavailable
 from sensors.geometry import Intrinsics
 from emulation.materials import Material
 from emulation.scene import SceneObject
-from emulation.sun import TO_SUN
+from emulation.sun import SUN, TO_SUN, diffuse_share
 
 # Optical frame (x right, y down, z forward) to OpenGL camera frame (x right, y up, z backward).
 OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -303,7 +303,9 @@ def _decode_geometry(ids_rgb, encoded, depth, props, rot, rays):
 
 
 LIT, NORMALS, IDS = range(3)    # the meshes of a batch, one per kind of pass
-AMBIENT, SUNLIGHT = 0.35, 0.75  # shares of the albedo lit by sky and by the sun
+# The colour pass is lit by the default day (emulation.sun): its share of sky light, the rest from the
+# sun by each surface's facing; EXPOSURE is the linear level of a white surface, averaged over facings.
+SKY, EXPOSURE = diffuse_share(SUN), 0.725
 CHUNK = 0.5                     # m of row merged into one batch
 
 
@@ -313,7 +315,7 @@ def _chunk_of(obj: SceneObject) -> int:
 
 
 def shade(material: Material, normals: np.ndarray) -> np.ndarray:
-    """Per-vertex RGBA (n, 4) of a surface under sky and sun, baked once per object.
+    """Per-vertex RGBA (n, 4) of a surface under the default day's sky and sun, baked once per object.
 
     The colour pass draws these flat: on a software GL, pyrender's physically based shader costs
     several times a flat pass, and the colour streams of the emulated cameras need plausible pictures,
@@ -322,8 +324,8 @@ def shade(material: Material, normals: np.ndarray) -> np.ndarray:
     """
     albedo = np.asarray(material.albedo, np.float32)
     linear = np.where(albedo <= 0.04045, albedo / 12.92, ((albedo + 0.055) / 1.055) ** 2.4)
-    sun = np.abs(normals @ TO_SUN.astype(np.float32))[:, None]
-    lit = np.clip(linear[None, :] * (AMBIENT + SUNLIGHT * sun), 0.0, 1.0)
+    sun = np.abs(normals @ TO_SUN.astype(np.float32))[:, None]     # |cos| averages 1/2 over facings
+    lit = np.clip(linear[None, :] * EXPOSURE * (SKY + (1.0 - SKY) * 2.0 * sun), 0.0, 1.0)
     srgb = np.where(lit <= 0.0031308, lit * 12.92, 1.055 * lit ** (1 / 2.4) - 0.055)
     return np.hstack([srgb, np.ones((len(normals), 1), np.float32)])
 

@@ -25,6 +25,7 @@ import numpy as np
 from sensors.frame import RIPE, UNRIPE, depth_units
 from sensors.geometry import Intrinsics
 from emulation.projector import DotPattern
+from emulation.sun import diffuse_share
 
 # A per-point NIR reflectance factor in [0, 1]: world points (N, 3) metres -> (N,) factors. It is a
 # property of the surface (printed texture, mottling), so both imagers see the same texture.
@@ -48,7 +49,11 @@ class StereoParams:
     # the projector at 1 m; the scale is a choice: at sun = 1 a plain surface 1 m away keeps about a
     # quarter of its depth, so sun in [0, 1] spans indoor to a bright polytunnel.
     sun_irradiance: float = 400.0
-    sky_fraction: float = 0.3             # share of the ambient from the sky rather than the sun direction
+    # Share of the ambient from the whole sky rather than the sun's direction; None: the day's, from the
+    # sun level (emulation.sun.diffuse_share: 0.98 at the default overcast sun, 0.18 in full sun). The
+    # sky's light reaches a surface alike whatever its facing: the aisle's white ground cover (0.8 in
+    # NIR) sends up from below nearly what the sky sends down.
+    sky_fraction: Optional[float] = None
     sky_radiance: float = 0.5             # radiance of a view into the distance, per unit sun
     shadow_tolerance: float = 0.004       # m, plus 1 % of range: depth-test slack of the projector shadow map
     # Auto exposure (on by default in the D435): the ae_percentile radiance reaches ae_target of full
@@ -68,6 +73,8 @@ class StereoParams:
     def __post_init__(self) -> None:
         if self.baseline <= 0:
             raise ValueError(f"baseline={self.baseline} m must be positive")
+        if self.sky_fraction is not None and not 0.0 <= self.sky_fraction <= 1.0:
+            raise ValueError(f"sky_fraction={self.sky_fraction} must lie in [0, 1], or be None for the day's")
 
 
 def speckle_texture(seed: int = 0, grain: float = 0.004, contrast: float = 0.3, waves: int = 16) -> Texture:
@@ -193,7 +200,8 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
                      params: StereoParams, texture: Optional[np.ndarray] = None) -> np.ndarray:
     """Radiance (H, W) float32 each pixel's imager receives, in the module's relative units.
 
-    Diffuse: nir·(1 − gloss)·texture/π times (projector dots + sun + sky). Specular (normalised
+    Diffuse: nir·(1 − gloss)·texture/π times (projector dots + sun + sky; sun against sky as
+    params.sky_fraction says, by default as the day's brightness gives it). Specular (normalised
     Blinn-Phong, gloss fraction, shininess exponent) of the projector's light and of the sun: the
     highlight sits at a different place on the surface for each imager. In the projector's highlight
     the dots are smeared (the smeared pattern, a few dot spacings wide): a modelling choice standing for
@@ -203,12 +211,13 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
     factor (natural texture, or a printed target).
     """
     shape = points.shape[:2]
+    sky = diffuse_share(sun) if params.sky_fraction is None else params.sky_fraction
     factor = np.ones(shape, np.float32) if texture is None else np.ascontiguousarray(texture, np.float32)
     out = np.empty(shape, np.float32)
     f32 = np.float32
     _radiance(*(np.ascontiguousarray(a, np.float32) for a in (points, normals, nir, gloss, shininess, projector_sharp,
                                                              projector_smeared, projector_position, to_sun)),
-              factor, f32(sun * params.sun_irradiance), f32(params.sky_fraction), f32(sun * params.sky_radiance),
+              factor, f32(sun * params.sun_irradiance), f32(sky), f32(sun * params.sky_radiance),
               numba.get_num_threads(), out)
     return out
 

@@ -1,5 +1,6 @@
-"""The one sun of the emulated world. Every emulator's sunlight comes from here: the colour pass's
-shading, the D435's sun IR and glints, and anything else that needs to know where the sun is.
+"""The one sun and sky of the emulated world. Every emulator's daylight comes from here: the colour
+pass's shading, the D435's sun IR and glints, how much of the daylight comes from the sky rather than
+the sun (diffuse_share), and anything else that needs to know where the sun is.
 
 World frame as in emulation.world: x along the row, y across it towards the table, z up.
 """
@@ -11,6 +12,24 @@ import numpy as np
 # along the row, so the fruit hanging over the gutter edge faces it.
 TO_SUN = np.array([-0.3, -0.6, 1.0]) / np.linalg.norm([0.3, 0.6, 1.0])
 SUN = 0.3       # how strong the sun is by default, 0 (indoors) .. 1 (full sun): a bright overcast day
+CLEAR_SKY_CLEARNESS = 0.75   # clearness index k_t (global over extraterrestrial irradiance) of full sun
+
+
+def diffuse_share(sun: float) -> float:
+    """Share (0..1) of the daylight that comes from the whole sky rather than from the sun's direction,
+    on a day of brightness `sun` (0 indoor .. 1 full sun).
+
+    Daylight is scattered by clouds (and a polytunnel's cover): the duller the day, the more of it
+    comes from everywhere and the less the sun shades surfaces by their facing. Erbs, Klein and Duffie
+    (Solar Energy 28(4), 1982) give the diffuse fraction of global irradiance from the clearness index
+    k_t; `sun` scales global irradiance, so k_t = CLEAR_SKY_CLEARNESS·sun. The default sun (0.3,
+    k_t 0.23) is an overcast day, 98 % sky; full sun 18 %."""
+    k = CLEAR_SKY_CLEARNESS * check_sun(sun)
+    if k <= 0.22:
+        return 1.0 - 0.09 * k
+    if k <= 0.80:
+        return 0.9511 - 0.1604 * k + 4.388 * k ** 2 - 16.638 * k ** 3 + 12.336 * k ** 4
+    return 0.165
 
 
 def check_sun(sun: float) -> float:

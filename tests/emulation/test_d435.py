@@ -211,7 +211,7 @@ def test_glossy_berries_lose_more_pixels_and_come_out_flatter(sun):
     matte_valid, matte_relief = _berry_stats(matte)
     glossy_valid, glossy_relief = _berry_stats(glossy)
     assert glossy_valid < matte_valid - 0.01, (glossy_valid, matte_valid)
-    assert matte_relief > 0.8, matte_relief
+    assert matte_relief > 0.75, matte_relief      # 0.80 at sun 0.2, whose even light gives no shading
     assert glossy_relief < 0.7 * matte_relief, (glossy_relief, matte_relief)
 
 

@@ -120,6 +120,8 @@ def test_depth_from_disparity():
 def test_params_are_checked():
     with pytest.raises(ValueError, match="baseline"):
         StereoParams(baseline=0.0)
+    with pytest.raises(ValueError, match="sky_fraction"):
+        StereoParams(sky_fraction=1.2)
 
 
 def test_subsurface_scattering_spreads_the_dots_on_fruit_only():
