@@ -203,7 +203,8 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
     Diffuse: nir·(1 − gloss)·texture/π times (projector dots + sun + sky; sun against sky as
     params.sky_fraction says, by default as the day's brightness gives it). Specular (normalised
     Blinn-Phong, gloss fraction, shininess exponent) of the projector's light and of the sun: the
-    highlight sits at a different place on the surface for each imager. In the projector's highlight
+    highlight sits at a different place on the surface for each imager; and the gloss fraction of the
+    even sky's light, mirrored back alike from every facing (wet fruit shines all over on a dull day). In the projector's highlight
     the dots are smeared (the smeared pattern, a few dot spacings wide): a modelling choice standing for
     what a point-source BRDF leaves out, the wet cuticle's micro-structure and the light scattered under
     a berry's skin, which spread each dot's light, so highlights are bright and featureless and clip.
@@ -259,7 +260,9 @@ def _radiance_rows(first, stop, points, normals, nir, gloss, shininess, sharp, s
                 if sun_e > 0 and cos_sun > 0:
                     glint = _lobe(nx, ny, nz, to_sun[0] + vx, to_sun[1] + vy, to_sun[2] + vz, n)
                     spec += glint * sun_e * (one - sky)
-                radiance += g * (n + np.float32(8)) * np.float32(1 / (8 * np.pi)) * spec
+                # The gloss mirrors the sky too: an even sky of radiance sky_e/π gives back g of it.
+                radiance += g * ((n + np.float32(8)) * np.float32(1 / (8 * np.pi)) * spec
+                                 + sun_e * sky * np.float32(1 / np.pi))
             out[y, x] = radiance
 
 

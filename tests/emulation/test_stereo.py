@@ -86,6 +86,25 @@ def test_sun_raises_the_floor_under_the_dots():
     assert sunny.min() > 0.5 * (sunny.max() - sunny.min())     # pattern contrast washed out
 
 
+def test_gloss_mirrors_an_even_sky_back_from_every_facing():
+    rng = np.random.default_rng(2)
+    normals = rng.standard_normal((1, 50, 3)).astype(np.float32)
+    normals[..., 2] = -np.abs(normals[..., 2])                          # facing the camera
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    points = np.tile(np.array([0.0, 0.0, 0.5], np.float32), (1, 50, 1))
+    shape = (1, 50)
+
+    def radiance(gloss: float) -> np.ndarray:
+        dark = np.zeros(shape, np.float32)                              # no projector light
+        return surface_radiance(points, normals, np.full(shape, 0.7, np.float32), np.full(shape, gloss, np.float32),
+                                np.full(shape, 60.0, np.float32), dark, dark, np.zeros(3, np.float32),
+                                np.array([0.0, 0.0, -1.0], np.float32), 0.5, StereoParams(sky_fraction=1.0))
+    sky = 0.5 * StereoParams().sun_irradiance / np.pi                   # the even sky's light, per π
+    np.testing.assert_allclose(radiance(0.0), 0.7 * sky, rtol=1e-5)
+    # Wet fruit under a dull sky: what the gloss takes from the diffuse light comes back mirrored.
+    np.testing.assert_allclose(radiance(0.35), (0.65 * 0.7 + 0.35) * sky, rtol=1e-5)
+
+
 def test_texture_scales_the_diffuse_reflection():
     points, _ = wall(0.5)
     factor = speckle_texture(seed=4)(points.reshape(-1, 3)).reshape(points.shape[:2])
