@@ -204,10 +204,11 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
     params.sky_fraction says, by default as the day's brightness gives it). Specular (normalised
     Blinn-Phong, gloss fraction, shininess exponent) of the projector's light and of the sun: the
     highlight sits at a different place on the surface for each imager; and the gloss fraction of the
-    even sky's light, mirrored back alike from every facing (wet fruit shines all over on a dull day). In the projector's highlight
-    the dots are smeared (the smeared pattern, a few dot spacings wide): a modelling choice standing for
-    what a point-source BRDF leaves out, the wet cuticle's micro-structure and the light scattered under
-    a berry's skin, which spread each dot's light, so highlights are bright and featureless and clip.
+    even sky's light, mirrored back alike from every facing (wet fruit shines all over on a dull day).
+    In the projector's highlight the dots are smeared (the smeared pattern, a few dot spacings wide): a
+    modelling choice standing for what a point-source BRDF leaves out, the wet cuticle's micro-structure
+    and the light scattered under a berry's skin, which spread each dot's light, so highlights are
+    bright and featureless and clip.
     Pixels with no surface see the distance at sky_radiance·sun. texture: optional (H, W) reflectance
     factor (natural texture, or a printed target).
     """

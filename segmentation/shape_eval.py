@@ -409,6 +409,7 @@ def plot_normal_change(result: SourceShapes, path: str | Path, vmax: float = 0.1
 
 def write_distance_csv(results: Sequence[SourceShapes], path: str | Path,
                        edges: Sequence[float] = DISTANCE_BANDS) -> Path:
+    """by_distance.csv: one row per source and distance band (distance_rows), distances in metres."""
     path = Path(path)
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
