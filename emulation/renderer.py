@@ -303,8 +303,9 @@ def _decode_geometry(ids_rgb, encoded, depth, props, rot, rays):
 
 
 LIT, NORMALS, IDS = range(3)    # the meshes of a batch, one per kind of pass
-# The colour pass is lit by the default day (emulation.sun): its share of sky light, the rest from the
-# sun by each surface's facing; EXPOSURE is the linear level of a white surface, averaged over facings.
+# The colour pass is lit by the default day (emulation.sun), whatever a camera's sun=, as it is baked
+# once per object: its share of sky light, the rest from the sun by each surface's facing; EXPOSURE is
+# the linear level of a white surface, averaged over facings.
 SKY, EXPOSURE = diffuse_share(SUN), 0.725
 CHUNK = 0.5                     # m of row merged into one batch
 

@@ -125,14 +125,15 @@ class SourceShapes:
     def paper(self) -> Optional[str]:
         return paper_counterpart(self.source, self.model)
 
-    def relative_to(self, reference: "SourceShapes", near: float = 0.0,
-                    far: float = float("inf")) -> tuple[float, float, int]:
+    def relative_to(self, reference: "SourceShapes",
+                    band: Optional[tuple[float, float]] = None) -> tuple[float, float, int]:
         """(mean roundness, mean smallest normalised radius) over those of `reference`, both taken on
-        the berries the two sources measured alike (same stop, same berry) whose distance in the
-        reference lies in [near, far) metres, and how many there are. NaN ratios when they share none."""
+        the berries the two sources measured alike (same stop, same berry), and how many there are;
+        band: only those whose distance in the reference lies in [near, far) metres. NaN ratios when
+        they share none."""
         mine = dict(zip(self.keys, self.berries))
         theirs = dict(zip(reference.keys, reference.berries))
-        common = [k for k in mine if k in theirs and near <= theirs[k].distance < far]
+        common = [k for k in mine if k in theirs and (band is None or band[0] <= theirs[k].distance < band[1])]
         if not common:
             return float("nan"), float("nan"), 0
         ratio = [np.mean([getattr(d[k], "roundness") for k in common]) for d in (mine, theirs)]
@@ -275,7 +276,7 @@ def distance_rows(results: Sequence[SourceShapes], edges: Sequence[float] = DIST
         if not any(near <= b.distance < far for b in ref.berries):
             continue
         for r in results:
-            ratio_r, ratio_small, common = r.relative_to(ref, near, far)
+            ratio_r, ratio_small, common = r.relative_to(ref, (near, far))
             rows.append({"source": r.source.name, "near": near, "far": far, "common_berries": common,
                          "roundness_ratio": ratio_r, "smallest_radius_ratio": ratio_small})
     return rows

@@ -201,7 +201,7 @@ def _berry_stats(frame):
 
 
 @pytest.mark.parametrize("sun", [0.0, 0.2])
-def test_glossy_berries_lose_more_pixels_and_keep_less_shape(sun):
+def test_glossy_berries_lose_more_depth_than_matte_ones(sun):
     matte = _berry_field(MATTE_BERRY, sun)
     glossy = _berry_field(GLOSSY, sun)
     matte_valid, matte_relief = _berry_stats(matte)

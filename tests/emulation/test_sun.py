@@ -50,7 +50,9 @@ def test_the_duller_the_day_the_more_of_its_light_comes_from_the_sky():
     assert share[0] == 1.0 and np.all(np.diff(share) <= 1e-12)       # never more sky on a brighter day
     assert np.abs(np.diff(share)).max() < 0.01                         # no jump where the correlation's pieces meet
     assert diffuse_share(SUN) > 0.95                                   # the default overcast day
-    assert diffuse_share(1.0) == pytest.approx(0.18, abs=0.01)         # Erbs et al. at a clear sky's k_t 0.75
+    # Erbs et al.'s correlation at k_t = 0.375 and at a clear sky's 0.75, worked by hand.
+    assert diffuse_share(0.5) == pytest.approx(0.8746, abs=1e-3)
+    assert diffuse_share(1.0) == pytest.approx(0.1831, abs=1e-3)
     with pytest.raises(ValueError, match="sun"):
         diffuse_share(1.5)
 

@@ -50,22 +50,40 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
     }
 
 
+def frame_shapes(frame, truth: bool = False) -> dict[int, tuple[float, float]]:
+    """{instance: (roundness, smallest normalised radius)} of the ripe berries of one frame, as
+    `berrysense evaluate-shape` describes them (truth: of its noise-free truth depth)."""
+    out = {}
+    with threadpool_limits(1):
+        for instance, berry in berry_instances(frame, truth_depth=truth).items():
+            try:
+                shape = describe_berry(berry)
+            except ValueError:
+                continue                              # degenerate after clean-up
+            out[instance] = (shape.roundness, shape.radii[0])
+    return out
+
+
 def measure(camera, positions: list[float], seed: int, truth: bool = False) -> dict:
     """{(stop, instance): (roundness, smallest normalised radius)} of the ripe berries seen, the camera
     moved to each position by the emulated platform of farm `seed`."""
     out = {}
     platform = open_platform(f"emulated://grbl?link=memory&homing=0&seed={seed}&at={positions[0]}")
-    with platform, threadpool_limits(1):
+    with platform:
         for stop, (_, frame) in enumerate(frames_at(camera, positions, platform)):
-            if frame is None:
-                continue                              # the camera gave no frame at this stop
-            for instance, berry in berry_instances(frame, truth_depth=truth).items():
-                try:
-                    shape = describe_berry(berry)
-                except ValueError:
-                    continue                          # degenerate after clean-up
-                out[(stop, instance)] = (shape.roundness, shape.radii[0])
+            if frame is not None:                     # None: the camera gave no frame at this stop
+                out.update({(stop, k): v for k, v in frame_shapes(frame, truth).items()})
     return out
+
+
+def ratios(shapes: dict, reference: dict) -> tuple[int, float, float]:
+    """(berries both measured, their mean roundness and mean smallest radius over the reference's);
+    NaN ratios when they share none."""
+    keys = [k for k in shapes if k in reference]
+    if not keys:
+        return 0, float("nan"), float("nan")
+    mean = lambda d, i: np.mean([d[k][i] for k in keys])      # noqa: E731
+    return len(keys), mean(shapes, 0) / mean(reference, 0), mean(shapes, 1) / mean(reference, 1)
 
 
 def main() -> None:
@@ -85,12 +103,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     base = None
     for name, make in variants(world, args.seed, args.sun).items():
-        shapes = measure(make(), positions, args.seed)
-        keys = [k for k in shapes if k in reference]
-        r = np.mean([shapes[k][0] for k in keys]) / np.mean([reference[k][0] for k in keys])
-        r1 = np.mean([shapes[k][1] for k in keys]) / np.mean([reference[k][1] for k in keys])
+        n, r, r1 = ratios(measure(make(), positions, args.seed), reference)
         base = base or (r, r1)
-        print(f"| {name} | {len(keys)} | ×{r:.2f} | ×{r1:.2f} | {r - base[0]:+.2f} | {r1 - base[1]:+.2f} |", flush=True)
+        print(f"| {name} | {n} | ×{r:.2f} | ×{r1:.2f} | {r - base[0]:+.2f} | {r1 - base[1]:+.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ with a leaf-covered wall 0.15 m behind:
 - hung: those irregular berries tilted and spun as the farm's plants hang them;
 - farm: the procedural farm of --seed, --stops stops 0.4 m apart from 1.0 m.
 Prints a Markdown table: berries measured by both, and mean roundness and mean smallest normalised
-radius over the simulated sensor's on the same berries (×R / ×r₁). Run on demand; not part of the
+radius over the simulated sensor's on the same berries (×R / ×r₁); the noise-free column over the
+noise-free simulated sensor's, so it shows ΔP alone. Run on demand; not part of the
 test suite.
 """
 from __future__ import annotations
@@ -22,7 +23,6 @@ from typing import Callable
 
 import numpy as np
 import trimesh
-from threadpoolctl import threadpool_limits
 
 from emulation.berry import Irregularity, berry_mesh, random_shape
 from emulation.d435 import D435Camera
@@ -32,19 +32,28 @@ from emulation.paper import PaperCamera, PaperParams
 from emulation.plant import hang, hang_pose
 from emulation.scene import Scene, SceneObject
 from emulation.world import World, looking_at_row, shared_world
-from segmentation.shape import berry_instances, describe_berry
-from tests.fidelity.ablate_d435 import measure
+from tests.fidelity.ablate_d435 import frame_shapes, measure, ratios
 
 BERRIES = 7                     # per group, 6 cm apart across the view
 LEVEL = looking_at_row(tilt_deg=0.0)
-CAMERAS: dict[str, Callable[..., object]] = {
-    "paper, reflectance": lambda world, mount: PaperCamera(world, PaperParams(reflectance=True), mount=mount),
-    "paper, reflectance, noise 0": lambda world, mount: PaperCamera(world, PaperParams(reflectance=True, sigma=0.0),
-                                                                    mount=mount),
-    "DCAM710": lambda world, mount: DCAM710Camera(world, "EMU000000", color_size=None, mount=mount),
-    "D435": lambda world, mount: D435Camera(world, "EMU000000", color_size=None, mount=mount),
+
+
+def _paper(reflectance: bool, sigma: float = PaperParams.sigma) -> Callable[..., PaperCamera]:
+    return lambda world, mount, seed: PaperCamera(world, PaperParams(reflectance=reflectance, sigma=sigma),
+                                                  mount=mount, seed=seed)
+
+
+# The simulated sensor without reflectance, with its noise and without, that the sensors are compared with.
+REFERENCES = {"noisy": _paper(False), "noise-free": _paper(False, sigma=0.0)}
+# Each column: its camera (world, mount, seed) and the reference it is compared with.
+CAMERAS = {
+    "paper, reflectance": (_paper(True), "noisy"),
+    "paper, reflectance, noise 0 on both": (_paper(True, sigma=0.0), "noise-free"),
+    "DCAM710": (lambda world, mount, seed: DCAM710Camera(world, f"EMU{seed:06d}", color_size=None, mount=mount,
+                                                         seed=seed), "noisy"),
+    "D435": (lambda world, mount, seed: D435Camera(world, f"EMU{seed:06d}", color_size=None, mount=mount, seed=seed),
+             "noisy"),
 }
-REFERENCE = lambda world, mount: PaperCamera(world, PaperParams(reflectance=False), mount=mount)   # noqa: E731
 
 
 def berry_row(distance: float, rng: np.random.Generator, smooth: bool, hung: bool) -> World:
@@ -66,26 +75,14 @@ def berry_row(distance: float, rng: np.random.Generator, smooth: bool, hung: boo
 
 
 def shapes_of(camera) -> dict[int, tuple[float, float]]:
-    """{instance: (roundness, smallest normalised radius)} of the ripe berries of one frame."""
-    with camera, threadpool_limits(1):
-        frame = camera.capture()
-    out = {}
-    for instance, berry in berry_instances(frame).items():
-        try:
-            shape = describe_berry(berry)
-        except ValueError:
-            continue
-        out[instance] = (shape.roundness, shape.radii[0])
-    return out
+    """frame_shapes of the camera's first frame."""
+    with camera:
+        return frame_shapes(camera.capture())
 
 
-def ratios(shapes: dict, reference: dict) -> str:
-    keys = [k for k in shapes if k in reference]
-    if not keys:
-        return "—"
-    r = np.mean([shapes[k][0] for k in keys]) / np.mean([reference[k][0] for k in keys])
-    r1 = np.mean([shapes[k][1] for k in keys]) / np.mean([reference[k][1] for k in keys])
-    return f"{len(keys)}, ×{r:.2f} / ×{r1:.2f}"
+def cell(shapes: dict, reference: dict) -> str:
+    n, r, r1 = ratios(shapes, reference)
+    return f"{n}, ×{r:.2f} / ×{r1:.2f}" if n else "—"
 
 
 def main() -> None:
@@ -101,18 +98,22 @@ def main() -> None:
     print("|---|" + "---|" * len(CAMERAS))
     for scene, smooth, hung in (("smooth, plumb", True, False), ("irregular, plumb", False, False),
                                 ("irregular, hung as on the farm", False, True)):
-        found = {name: {} for name in ("reference", *CAMERAS)}
+        found = {name: {} for name in (*REFERENCES, *CAMERAS)}
         for group in range(args.groups):
             world = berry_row(args.distance, np.random.default_rng(group), smooth, hung)
-            for name, make in (("reference", REFERENCE), *CAMERAS.items()):
-                found[name].update({(group, k): v for k, v in shapes_of(make(world, LEVEL)).items()})
-        print(f"| {scene} | " + " | ".join(ratios(found[n], found["reference"]) for n in CAMERAS) + " |", flush=True)
+            makers = {**REFERENCES, **{name: make for name, (make, _) in CAMERAS.items()}}
+            for name, make in makers.items():
+                found[name].update({(group, k): v for k, v in shapes_of(make(world, LEVEL, 0)).items()})
+        print(f"| {scene} | " + " | ".join(cell(found[n], found[ref]) for n, (_, ref) in CAMERAS.items()) + " |",
+              flush=True)
     if args.stops < 1:
         return
     world = shared_world(args.seed)
     positions = [1.0 + 0.4 * i for i in range(args.stops)]
-    reference = measure(REFERENCE(world, None), positions, args.seed)
-    cells = [ratios(measure(make(world, None), positions, args.seed), reference) for make in CAMERAS.values()]
+    references = {name: measure(make(world, None, args.seed), positions, args.seed)
+                  for name, make in REFERENCES.items()}
+    cells = [cell(measure(make(world, None, args.seed), positions, args.seed), references[ref])
+             for make, ref in CAMERAS.values()]
     print(f"| farm (seed {args.seed}) | " + " | ".join(cells) + " |")
 
 

@@ -120,7 +120,10 @@ def _cli(*args) -> list[str]:
 
 def _child(args, **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+    # A shell without job control starts background jobs with SIGINT ignored, and a child inherits
+    # that; a terminal's Ctrl-C reaches a capture with SIGINT as it is by default.
+    return subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
 
 def _wait_for_stops(path: Path, count: int, child: subprocess.Popen, timeout: float = 60.0) -> int:
@@ -233,6 +236,8 @@ def test_the_run_loop_has_no_emulator_branch():
 
 def test_ctrl_c_mid_move_leaves_the_platform_halted(tmp_path, source):
     # SIGINT to this process, as a Ctrl-C in a terminal: Python raises KeyboardInterrupt in the run loop.
+    # (Python raises it only where SIGINT was not ignored when it started: see _child.)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     with open_camera(replay(source)) as cam, open_platform("emulated://grbl?row=1&time_scale=2") as platform:
         timer = threading.Timer(1.6, os.kill, (os.getpid(), signal.SIGINT))
         timer.start()
@@ -240,6 +245,7 @@ def test_ctrl_c_mid_move_leaves_the_platform_halted(tmp_path, source):
             result = run_capture([cam], platform, tmp_path / "run.mcap", ROW, progress=False)
         finally:
             timer.cancel()
+            signal.signal(signal.SIGINT, previous)
         report = platform.status()
         held = platform.position()
         time.sleep(0.2)

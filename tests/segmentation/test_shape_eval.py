@@ -73,12 +73,14 @@ def test_ratios_by_distance_split_the_berries_by_the_references_distance():
     ref = _shapes("paper", "emulated://paper?reflectance=0",
                   {(0, 1): (0.45, 0.8, 0.4), (0, 2): (0.47, 0.6, 0.4), (1, 3): (0.78, 0.7, 0.5)})
     # The sensor's own distances differ (it blends a berry into the leaves behind): the band is the reference's.
-    stereo = _shapes("d435", "emulated://d435",
-                     {(0, 1): (0.52, 0.4, 0.2), (0, 2): (0.70, 0.6, 0.3), (1, 3): (0.79, 0.35, 0.1), (2, 4): (0.4, 0.1, 0.1)})
-    near = stereo.relative_to(ref, 0.3, 0.6)
+    stereo = _shapes("d435", "emulated://d435", {(0, 1): (0.52, 0.4, 0.2), (0, 2): (0.70, 0.6, 0.3),
+                                                 (1, 3): (0.79, 0.35, 0.1), (2, 4): (0.4, 0.1, 0.1)})
+    near = stereo.relative_to(ref, (0.3, 0.6))
     assert near == pytest.approx(((0.4 + 0.6) / (0.8 + 0.6), 0.25 / 0.4, 2))
-    assert stereo.relative_to(ref, 0.6, 0.9) == pytest.approx((0.5, 0.2, 1))
-    assert stereo.relative_to(ref)[2] == 3 and np.isnan(stereo.relative_to(ref, 0.9, 1.2)[0])
+    assert stereo.relative_to(ref, (0.6, 0.9)) == pytest.approx((0.5, 0.2, 1))
+    assert stereo.relative_to(ref)[2] == 3 and np.isnan(stereo.relative_to(ref, (0.9, 1.2))[0])
+    undated = _shapes("paper", "emulated://paper?reflectance=0", {(0, 1): (float("nan"), 0.8, 0.4)})
+    assert stereo.relative_to(undated)[2] == 1                # a berry of unknown distance still counts
     rows = distance_rows([ref, stereo], edges=(0.3, 0.6, 0.9))
     assert [(r["source"], r["near"], r["far"], r["common_berries"]) for r in rows] == [
         ("paper", 0.3, 0.6, 2), ("d435", 0.3, 0.6, 2), ("paper", 0.6, 0.9, 1), ("d435", 0.6, 0.9, 1)]
