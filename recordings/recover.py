@@ -139,18 +139,18 @@ def _rewrite(part: RecordingPart, path: Path, progress: bool) -> None:
         channel_ids: dict[int, int] = {}
         stop_ends = {id(s.messages[-1]) for s in part.stops if s.messages}
         refs = part.session_messages + [r for s in part.stops for r in s.messages]
-        bar = tqdm(total=len(part.stops), unit="stop", desc=f"recovering {part.path.name}", disable=not progress)
-        for ref in sorted(refs, key=source.order):
-            m = source.message(ref)
-            if m.channel_id not in channel_ids:
-                ch = source.channels[m.channel_id]
-                channel_ids[m.channel_id] = w.add_channel(ch.topic, ch.message_encoding,
-                                                          schema_ids.get(ch.schema_id, 0), ch.metadata)
-            w.add_message(channel_ids[m.channel_id], m.log_time, m.publish_time, m.sequence, [m.data])
-            if id(ref) in stop_ends:
-                w.flush()       # keep one stop per flush, as the original writer did
-                bar.update()
-        bar.close()
+        with tqdm(total=len(part.stops), unit="stop", desc=f"recovering {part.path.name}",
+                  disable=not progress) as bar:
+            for ref in sorted(refs, key=source.order):
+                m = source.message(ref)
+                if m.channel_id not in channel_ids:
+                    ch = source.channels[m.channel_id]
+                    channel_ids[m.channel_id] = w.add_channel(ch.topic, ch.message_encoding,
+                                                              schema_ids.get(ch.schema_id, 0), ch.metadata)
+                w.add_message(channel_ids[m.channel_id], m.log_time, m.publish_time, m.sequence, [m.data])
+                if id(ref) in stop_ends:
+                    w.flush()       # keep one stop per flush, as the original writer did
+                    bar.update()
         w.finish()
         f.flush()
         os.fsync(f.fileno())

@@ -205,20 +205,19 @@ def paper_table(config: TableConfig = TableConfig(), sources: Sequence[str] = SO
     parsed = [parse_source(s, config.seed) for s in sources]
     checkpoints = Path(checkpoints)
     entries = []
-    bar = tqdm(total=len(parsed) * len(config.models), desc="paper table", unit="model", disable=not progress)
-    for source in parsed:
-        captured = capture_source(source, positions, config, progress)
-        for name in config.models:
-            bar.set_postfix_str(f"{source.name} {name}")
-            if MODELS[name][1].endswith("rgb") and not captured.has_colour:
+    with tqdm(total=len(parsed) * len(config.models), desc="paper table", unit="model", disable=not progress) as bar:
+        for source in parsed:
+            captured = capture_source(source, positions, config, progress)
+            for name in config.models:
+                bar.set_postfix_str(f"{source.name} {name}")
+                if MODELS[name][1].endswith("rgb") and not captured.has_colour:
+                    bar.update(1)
+                    continue                  # no colour stream: no CNN3D_C row for this source
+                entry = train_and_measure(captured, name, config, checkpoints, progress)
+                entries.append(entry)
                 bar.update(1)
-                continue                  # no colour stream: no CNN3D_C row for this source
-            entry = train_and_measure(captured, name, config, checkpoints, progress)
-            entries.append(entry)
-            bar.update(1)
-            if progress:
-                tqdm.write(format_entry(entry))
-    bar.close()
+                if progress:
+                    tqdm.write(format_entry(entry))
     return entries
 
 

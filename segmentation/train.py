@@ -197,8 +197,10 @@ def train(train_set: SegmentationDataset, config: TrainConfig, out: str | Path,
         if sampler is not None:
             sampler.set_epoch(epoch)
         t0 = time.perf_counter()
-        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{config.epochs}", unit="batch", disable=not show, leave=False)
-        losses = _train_epoch(model, bar, criterion, optimizer, config, device, generator)
+        # Closed even when a signal stops the epoch, so that the reason is printed on a line of its own.
+        with tqdm(loader, desc=f"epoch {epoch + 1}/{config.epochs}", unit="batch", disable=not show,
+                  leave=False) as bar:
+            losses = _train_epoch(model, bar, criterion, optimizer, config, device, generator)
         record = dict(epoch=epoch + 1, loss=_mean_loss(losses, world), seconds=time.perf_counter() - t0,
                       batches=len(losses))     # batches: this process's share of the epoch
         history.append(record)
