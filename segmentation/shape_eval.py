@@ -342,13 +342,13 @@ def _csv_number(v: Optional[float]) -> str:
 
 def write_table_csv(results: Sequence[SourceShapes], path: str | Path) -> Path:
     path = Path(path)
-    num = _csv_number
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["source", "frames", "berries", "roundness_mean", "roundness_sd",
                          "radius_1", "radius_2", "radius_3", "relative_to", "common_berries", "roundness_ratio",
                          "smallest_radius_ratio", "paper_row", "paper_roundness_mean", "paper_roundness_sd",
                          "paper_roundness_ratio", "paper_smallest_radius_ratio"])
+        num = _csv_number
         for row in table_rows(results):
             writer.writerow([row["source"], row["frames"], row["berries"], num(row["roundness_mean"]),
                              num(row["roundness_sd"]), *(num(x) for x in row["radii"]), row["relative_to"],
