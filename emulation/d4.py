@@ -104,8 +104,8 @@ class D4Params:
             raise ValueError(f"k2={self.k2} or k2_edge={self.k2_edge} is too large: the {PATHS}-path sum of costs "
                              f"would overflow; keep both at most {np.iinfo(np.int16).max // PATHS - COST_MAX}")
         arms = (self.min_arm_west, self.min_arm_east, self.min_arm_north, self.min_arm_south)
-        if min(arms) < 0 or max(arms) > MAX_ARM or not 0 <= min(self.min_arms_we, self.min_arms_ns) <= \
-                max(self.min_arms_we, self.min_arms_ns) <= 2 * MAX_ARM:
+        sums = (self.min_arms_we, self.min_arms_ns)
+        if min(arms) < 0 or max(arms) > MAX_ARM or min(sums) < 0 or max(sums) > 2 * MAX_ARM:
             raise ValueError(f"minimum support arms (west, east, north, south) = {arms} must lie in 0..{MAX_ARM} and "
                              f"their sums (min_arms_we={self.min_arms_we}, min_arms_ns={self.min_arms_ns}) in "
                              f"0..{2 * MAX_ARM}")

@@ -8,7 +8,7 @@ achenes on the fruit, the grain of sheet metal and plastic; scales and contrasts
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from sensors.frame import BACKGROUND, FLOWER, GROW_BAG, LEAF, RIPE, STEM, TABLE, UNRIPE
 from emulation.texture import NirTexture
@@ -48,8 +48,7 @@ GROUND_MAT = Material("ground", (0.30, 0.26, 0.20), 0.30, 0.0, 1.0, BACKGROUND, 
 # Black plastic: woven ground cover under the table, and black grow bags (sheet film, no weave); weak in NIR.
 BLACK_PLASTIC = Material("black_plastic", (0.05, 0.05, 0.06), 0.08, 0.30, 40.0, GROW_BAG,
                          NirTexture("weave", 0.003, 0.15))
-BLACK_GROW_BAG = Material("black_grow_bag", (0.05, 0.05, 0.06), 0.08, 0.30, 40.0, GROW_BAG,
-                          NirTexture("grain", 0.010, 0.05))
+BLACK_GROW_BAG = replace(BLACK_PLASTIC, name="black_grow_bag", texture=NirTexture("grain", 0.010, 0.05))
 # Woven polypropylene ground cover over the polytunnel floor (white, to light the crop from below):
 # bright in NIR, with the sheen of plastic and the tapes of its weave.
 GROUND_COVER = Material("ground_cover", (0.82, 0.83, 0.80), 0.80, 0.25, 40.0, GROW_BAG,

@@ -430,11 +430,11 @@ def mount_json(mount: Optional[Extrinsics]) -> str:
 
 
 def check_recording_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike] = (),
-                           overwrite: bool = False, what: str = "recording") -> Path:
+                           overwrite: bool = False) -> Path:
     """check_output for a recording, which also refuses one whose NAME.partial exists, whatever
     `overwrite` says: it holds the stops of an earlier writer that was stopped before it could close
     it. ValueError (check_output's refusals) or RecordingError (the .partial); returns the path."""
-    path = check_output(path, inputs, overwrite, what)
+    path = check_output(path, inputs, overwrite, "recording")
     partial = partial_path(path)
     if os.path.lexists(partial):
         raise RecordingError(f"{partial} exists: it holds the stops of an earlier recording whose writer was "

@@ -335,14 +335,21 @@ def berry_ellipsoid(points: np.ndarray, half: bool = False, view: Optional[np.nd
     before the fit.
     """
     seen = _as_points(points, minimum=10, what="berry points")
+    on, mirror = _surface_and_mirror(seen, half, view, silhouette, margin, surface)
+    full = mirror.complete(on) if mirror is not None else on
+    return Ellipsoid(*min_volume_ellipsoid(full), mirror=mirror)
+
+
+def _surface_and_mirror(seen: np.ndarray, half: bool, view: Optional[np.ndarray], silhouette: Optional[np.ndarray],
+                        margin: float, surface: bool) -> tuple[np.ndarray, Optional[MirrorPlane]]:
+    """The points berry_ellipsoid fits (the surface band of a single view when surface=True) and the
+    mirror plane that completes a single view (None for a full scan)."""
     on = seen
     if surface and half:
         keep = surface_band(seen, view, margin)
         if keep.sum() >= 10:
             on = seen[keep]
-    mirror = mirror_plane(on, view, silhouette) if half else None
-    full = mirror.complete(on) if mirror is not None else on
-    return Ellipsoid(*min_volume_ellipsoid(full), mirror=mirror)
+    return on, mirror_plane(on, view, silhouette) if half else None
 
 
 def roundness(points: np.ndarray, half: bool = False, margin: float = MARGIN,
@@ -449,7 +456,8 @@ def sh_spectrum(points: np.ndarray, degree: int = 10, half: bool = False,
     and noise.
     """
     seen = _as_points(points, minimum=10, what="berry points")
-    return _spectrum(_completed(seen, berry_ellipsoid(seen, half, view, silhouette, margin, surface)), degree)
+    _, mirror = _surface_and_mirror(seen, half, view, silhouette, margin, surface)    # no ellipsoid needed
+    return _spectrum(mirror.complete(seen) if mirror is not None else seen, degree)
 
 
 def _completed(seen: np.ndarray, e: Ellipsoid) -> np.ndarray:
@@ -567,10 +575,11 @@ def occluded_outline(region: np.ndarray, depth: np.ndarray, step: float = 0.001)
     the camera than the region's own pixel by more than `step` metres, or the image edge: how much of
     the object something else hides. depth: (H, W) metres, 0 or NaN where unknown: an unknown neighbour
     never hides, and an outline pixel without depth of its own (a sensor's hole at the rim) is left out."""
+    region = region.astype(bool)
     d = np.where(np.isfinite(depth) & (depth > 0), depth, np.inf)
-    inside = region.astype(bool) & np.isfinite(d)
+    inside = region & np.isfinite(d)
     h, w = inside.shape
-    pad_in = np.pad(region.astype(bool), 1, constant_values=False)
+    pad_in = np.pad(region, 1, constant_values=False)
     pad_d = np.pad(d, 1, constant_values=0.0)         # beyond the image edge: "nearer", it hides
     outline = np.zeros_like(inside)
     hidden = np.zeros_like(inside)

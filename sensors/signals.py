@@ -42,7 +42,8 @@ def stop_signal(exc: BaseException) -> int:
 
 def stop_reason(exc: BaseException) -> str:
     """How a person reads the stop: 'Ctrl-C (SIGINT)' or 'SIGTERM'."""
-    return signal_name(exc.signum) if isinstance(exc, Stopped) else "Ctrl-C (SIGINT)"
+    signum = stop_signal(exc)
+    return "Ctrl-C (SIGINT)" if signum == signal.SIGINT else signal_name(signum)
 
 
 def run_stopped_by(signum: int) -> str:
