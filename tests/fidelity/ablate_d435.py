@@ -38,6 +38,8 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
     flat = lambda points: np.ones(len(points), np.float32)      # noqa: E731
     return {
         "default (D4-style, 9x9, preset penalties, parabola, speckle)": d435(),
+        "depth 640x480 (realsense-ros 2.2's default, the paper's era), not 848x480": d435(depth_size=(640, 480)),
+        "depth 1280x720 (the datasheet's largest), not 848x480": d435(depth_size=(1280, 720)),
         "census and SAD window 5x5": d435(matching=D4Params(census=5)),
         "penalties a tenth of the preset's": d435(matching=D4Params(k1=6, k2=34, k1_edge=10, k2_edge=19)),
         "no accumulation over the support": d435(matching=D4Params(rau=False)),
