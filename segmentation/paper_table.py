@@ -38,8 +38,10 @@ from segmentation.metrics import segmentation_metrics
 from segmentation.shape_eval import ShapeSource, paper_counterpart, parse_source, source_stops, stop_positions
 from segmentation.train import TrainConfig, pick_device, predict_dataset, train
 
+# The D435 twice: in its own default depth mode, and in the one the paper's ROS driver (realsense-ros
+# 2.2) streamed by default, 640x480.
 SOURCES = ("truth", "emulated://paper?reflectance=0", "emulated://paper?reflectance=1",
-           "emulated://dcam710", "emulated://d435")
+           "emulated://dcam710", "emulated://d435", "emulated://d435?depth=640x480")
 
 # Model name in the table → (segmentation.train model kind, input features).
 MODELS = {"CNN3D": ("cnn3d", "pts+norm"), "CNN3D_C": ("cnn3d", "pts+norm+rgb"),
