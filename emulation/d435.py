@@ -15,6 +15,8 @@ URI options (besides the common seed, at, row, sun, serial, name, drop, timeout_
   speckle=1|0      the projector laser's speckle in each imager (default) or incoherent dots
   ae=percentile|mean
                    auto exposure on the 98th percentile (default) or, as the D4 does, on the mean
+  visible=SHARE    share of daylight's signal the imagers take in the visible band, 0..1 (default 0:
+                   the 850 nm band alone; emulation.stereo.DAYLIGHT_VISIBLE_SHARE, 0.67, is an estimate)
   preset=NAME      default, high_accuracy, high_density, medium_density (librealsense's visual presets)
   matcher=d4|sgbm  the D4-style matcher (default) or OpenCV SGBM with a sub-pixel refit, to compare
   decimation=N, spatial=1, temporal=1, hole_filling=0|1|2
@@ -41,7 +43,7 @@ from emulation.renderer import GBuffer
 from emulation.sgbm import SGBMMatcher, SGBMParams
 from emulation.stereo import (AE_RULES, PIXEL_PITCH, StereoParams, Texture, auto_exposure, depth_from_disparity, expose,
                               laser_speckle, projector_irradiance, speckle_contrast, subsurface_scatter,
-                              surface_radiance)
+                              surface_radiance, visible_reflectance)
 from emulation.sun import SUN, check_sun, to_sun
 from emulation.texture import TextureTable
 from emulation.world import World
@@ -149,9 +151,15 @@ class D435Camera(EmulatedCamera):
                 sharp = subsurface_scatter(sharp, flesh, sigma_px, p.subsurface_fraction)
         else:
             sharp = smeared = np.zeros(gbuffer.depth.shape, np.float32)
+        visible = None
+        if p.visible_share > 0:
+            table = np.zeros(max(len(gbuffer.materials), 1), np.float32)     # row 0: nothing hit
+            for i, m in enumerate(gbuffer.materials[1:], 1):
+                table[i] = visible_reflectance(m.albedo)
+            visible = table[gbuffer.material]
         return surface_radiance(points, gbuffer.normals, gbuffer.nir, gbuffer.gloss, gbuffer.shininess,
                                 sharp, smeared, projector, to_sun(pose), self.sun, p,
-                                self._texture(gbuffer, points, pose))
+                                self._texture(gbuffer, points, pose), visible)
 
     def speckle_rng(self, pose: np.ndarray) -> np.random.Generator:
         """The speckle generator of an imager at `pose` (4x4 camera-to-world): a camera that stays where
@@ -261,6 +269,7 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     emitter = uri.take("emitter", bool, True)
     speckle = uri.take("speckle", bool, True)
     ae_rule = uri.take("ae", str, "percentile", choices=AE_RULES)
+    visible_share = uri.take("visible", float, 0.0, low=0.0, high=1.0)
     preset = uri.take("preset", str, "default", choices=tuple(PRESETS))
     matcher = uri.take("matcher", str, "d4", choices=MATCHERS)
     if matcher == "sgbm" and "preset" in uri.options:
@@ -268,5 +277,5 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     matching = PRESETS[preset] if matcher == "d4" else SGBMParams()
     return D435Camera(world_for(options), serial=options.serial, faults=options.faults, seed=options.seed,
                       name=options.name, depth_size=(w, h), color_size=color_size, fps=fps or 30.0,
-                      sun=options.sun, emitter=emitter, params=StereoParams(speckle=speckle, ae_rule=ae_rule),
+                      sun=options.sun, emitter=emitter, params=StereoParams(speckle=speckle, ae_rule=ae_rule, visible_share=visible_share),
                       matching=matching, filters=take_filter_options(uri))

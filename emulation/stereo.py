@@ -83,6 +83,12 @@ class StereoParams:
     # The projector is a laser (a VCSEL array): each imager sees its own speckle on the dots (see
     # laser_speckle, speckle_contrast). False: incoherent dots.
     speckle: bool = True
+    # The imagers have no infrared-cut filter (D400 Series datasheet: "Visible and IR"), so daylight
+    # reaches them in the visible band too: visible_share is the share of a white surface's daylight
+    # signal that is visible light; that share reflects with the surface's visible reflectance
+    # (visible_reflectance), the rest with its 850 nm one. 0 (the default): the 850 nm band alone.
+    # The imagers' spectral response is not published; DAYLIGHT_VISIBLE_SHARE is an estimate.
+    visible_share: float = 0.0
 
     def __post_init__(self) -> None:
         if self.baseline <= 0:
@@ -91,6 +97,8 @@ class StereoParams:
             raise ValueError(f"ae_rule={self.ae_rule!r}: use one of {', '.join(AE_RULES)}")
         if not 0.0 < self.ae_setpoint <= 1.0:
             raise ValueError(f"ae_setpoint={self.ae_setpoint} must lie in (0, 1] of full scale")
+        if not 0.0 <= self.visible_share <= 1.0:
+            raise ValueError(f"visible_share={self.visible_share} must lie in [0, 1]")
         if self.sky_fraction is not None and not 0.0 <= self.sky_fraction <= 1.0:
             raise ValueError(f"sky_fraction={self.sky_fraction} must lie in [0, 1], or be None for the day's")
 
@@ -99,6 +107,21 @@ class StereoParams:
 WAVELENGTH = 850e-9        # m: the projector's laser
 F_NUMBER = 2.0             # the IR imagers' lens
 PIXEL_PITCH = 3e-6         # m: the imagers' native pixel (the 1280x720 depth mode's)
+
+
+# Daylight in an imager without an infrared-cut filter, for StereoParams.visible_share: the AM1.5G
+# solar spectrum (ASTM G-173, read every 50 nm) times a front-side-illuminated silicon pixel's quantum
+# efficiency (about 0.6 at 550 nm, 0.28 at 850 nm, 0.05 at 1000 nm; the imagers' own curve is not
+# published), counted in photo-electrons over 400-1000 nm, puts 0.67 of the signal in 400-700 nm. The
+# same product over 600-700, 500-600 and 400-500 nm weighs a surface's red, green and blue albedo.
+DAYLIGHT_VISIBLE_SHARE = 0.67
+VISIBLE_BAND_WEIGHTS = (0.37, 0.38, 0.25)     # red, green, blue
+
+
+def visible_reflectance(albedo: np.ndarray) -> np.ndarray:
+    """Reflectance (...,) of visible RGB albedo (..., 3) in [0, 1] as the imagers see it, weighted by
+    VISIBLE_BAND_WEIGHTS."""
+    return (np.asarray(albedo, np.float32) @ np.asarray(VISIBLE_BAND_WEIGHTS, np.float32)).astype(np.float32)
 
 
 @functools.lru_cache(maxsize=16)
@@ -255,7 +278,8 @@ def subsurface_scatter(irradiance: np.ndarray, translucent: np.ndarray, sigma_px
 def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, gloss: np.ndarray,
                      shininess: np.ndarray, projector_sharp: np.ndarray, projector_smeared: np.ndarray,
                      projector_position: np.ndarray, to_sun: np.ndarray, sun: float,
-                     params: StereoParams, texture: Optional[np.ndarray] = None) -> np.ndarray:
+                     params: StereoParams, texture: Optional[np.ndarray] = None,
+                     visible: Optional[np.ndarray] = None) -> np.ndarray:
     """Radiance (H, W) float32 each pixel's imager receives, in the module's relative units.
 
     Diffuse: nir·(1 − gloss)·texture/π times (projector dots + sun + sky; sun against sky as
@@ -268,11 +292,24 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
     and the light scattered under a berry's skin, which spread each dot's light, so highlights are
     bright and featureless and clip.
     Pixels with no surface see the distance at sky_radiance·sun. texture: optional (H, W) reflectance
-    factor (natural texture, or a printed target).
+    factor (natural texture, or a printed target). visible: (H, W) visible reflectance, needed when
+    params.visible_share > 0: the sun's and sky's diffuse light then reflects with
+    (1 − share)·nir + share·visible; the projector's 850 nm dots and the gloss, which mirrors every band
+    alike, are as before.
     """
     shape = points.shape[:2]
     sky = diffuse_share(sun) if params.sky_fraction is None else params.sky_fraction
     factor = np.ones(shape, np.float32) if texture is None else np.ascontiguousarray(texture, np.float32)
+    share = params.visible_share
+    if share > 0:
+        if visible is None:
+            raise ValueError("visible_share > 0 needs the surfaces' visible reflectance (visible=)")
+        # The kernel reflects the dots and the daylight with one reflectance: give it the daylight's and
+        # scale the dots by nir over it, so that they still reflect with nir.
+        nir = np.asarray(nir, np.float32)
+        daylit = ((1 - share) * nir + share * np.asarray(visible, np.float32)).astype(np.float32)
+        projector_sharp = np.where(daylit > 0, projector_sharp * nir / np.maximum(daylit, 1e-12), 0.0)
+        nir = daylit
     out = np.empty(shape, np.float32)
     f32 = np.float32
     _radiance(*(np.ascontiguousarray(a, np.float32) for a in (points, normals, nir, gloss, shininess, projector_sharp,

@@ -90,8 +90,10 @@ def test_uri_options_reach_the_camera():
     assert tuned.filters == FilterSettings(decimation=2, spatial=True, temporal=True, hole_filling=2)
     assert isinstance(open_camera("emulated://d435?matcher=sgbm").matcher, SGBMMatcher)
     assert cam.params.ae_rule == "percentile" and open_camera("emulated://d435?ae=mean").params.ae_rule == "mean"
+    assert cam.params.visible_share == 0 and open_camera("emulated://d435?visible=0.67").params.visible_share == 0.67
     for bad in ("depth=800x600", "color=100x100", "depth=848x480@25", "emitter=maybe", "colour=off", "preset=hand",
-                "matcher=bm", "decimation=9", "hole_filling=3", "matcher=sgbm&preset=high_density", "ae=p50"):
+                "matcher=bm", "decimation=9", "hole_filling=3", "matcher=sgbm&preset=high_density", "ae=p50",
+                "visible=1.5"):
         with pytest.raises(ValueError, match=bad.split("=")[0]):
             open_camera(f"emulated://d435?{bad}")
 

@@ -8,7 +8,7 @@ from sensors.geometry import Intrinsics
 from emulation.projector import dot_pattern
 from emulation.stereo import (StereoParams, auto_exposure, depth_from_disparity, expose, laser_speckle,
                               projector_irradiance, speckle_contrast, speckle_texture, subsurface_scatter,
-                              surface_radiance)
+                              surface_radiance, visible_reflectance)
 
 K = Intrinsics(212, 120, 107.0, 107.0, 105.5, 59.5)
 PARAMS = StereoParams()
@@ -106,6 +106,38 @@ def test_gloss_mirrors_an_even_sky_back_from_every_facing():
     np.testing.assert_allclose(radiance(0.35), (0.65 * 0.7 + 0.35) * sky, rtol=1e-5)
 
 
+def test_daylight_in_the_visible_band_reflects_with_the_visible_albedo_and_the_dots_do_not():
+    points, normals = wall(0.5)
+    shadow, sk = open_shadow_map(0.5)
+    sharp, smeared = projector_irradiance(points, normals, np.zeros(3), PATTERN, shadow, sk, PARAMS)
+    shape = points.shape[:2]
+    berry = visible_reflectance((0.72, 0.05, 0.06))          # a ripe berry: red in the visible, 0.75 at 850 nm
+    assert 0.25 < berry < 0.35
+
+    def radiance(sun: float, share: float, gloss: float = 0.0, dots: bool = True) -> np.ndarray:
+        light = sharp if dots else np.zeros_like(sharp)
+        return surface_radiance(points, normals, np.full(shape, 0.75, np.float32), np.full(shape, gloss, np.float32),
+                                np.full(shape, 60.0, np.float32), light, smeared * dots, np.zeros(3, np.float32),
+                                np.array([0.0, 0.0, -1.0], np.float32), sun, StereoParams(visible_share=share),
+                                visible=np.full(shape, berry, np.float32))
+    # Indoors (no daylight) the share changes nothing: the dots are 850 nm light.
+    np.testing.assert_allclose(radiance(0.0, 0.67), radiance(0.0, 0.0), rtol=1e-5)
+    # Daylight alone reflects with the mixed reflectance; the dots on top stay as they were.
+    mixed = 0.33 * 0.75 + 0.67 * berry
+    np.testing.assert_allclose(radiance(0.5, 0.67, dots=False), radiance(0.5, 0.0, dots=False) * mixed / 0.75,
+                               rtol=1e-5)
+    np.testing.assert_allclose(radiance(0.5, 0.67) - radiance(0.5, 0.67, dots=False), radiance(0.0, 0.0),
+                               rtol=1e-4, atol=1e-4)   # the difference of two sums each 30 or more
+    # The gloss mirrors the sky and the sun in every band alike: only its diffuse part, 1 − gloss, darkens.
+    darkening = lambda gloss: radiance(0.5, 0.0, gloss, False) - radiance(0.5, 0.67, gloss, False)  # noqa: E731
+    assert darkening(0.0).min() > 0
+    np.testing.assert_allclose(darkening(0.35), 0.65 * darkening(0.0), rtol=1e-4)
+    with pytest.raises(ValueError, match="visible"):
+        surface_radiance(points, normals, np.full(shape, 0.75, np.float32), np.zeros(shape, np.float32),
+                         np.ones(shape, np.float32), sharp, smeared, np.zeros(3, np.float32),
+                         np.array([0.0, 0.0, -1.0], np.float32), 0.5, StereoParams(visible_share=0.5))
+
+
 def test_texture_scales_the_diffuse_reflection():
     points, _ = wall(0.5)
     factor = speckle_texture(seed=4)(points.reshape(-1, 3)).reshape(points.shape[:2])
@@ -159,6 +191,8 @@ def test_params_are_checked():
         StereoParams(baseline=0.0)
     with pytest.raises(ValueError, match="sky_fraction"):
         StereoParams(sky_fraction=1.2)
+    with pytest.raises(ValueError, match="visible_share"):
+        StereoParams(visible_share=1.5)
 
 
 def test_subsurface_scattering_spreads_the_dots_on_fruit_only():

@@ -22,7 +22,7 @@ from emulation.d4 import D4Params
 from emulation.d435 import D435Camera
 from emulation.paper import PaperCamera, PaperParams
 from emulation.sgbm import SGBMParams
-from emulation.stereo import StereoParams
+from emulation.stereo import DAYLIGHT_VISIBLE_SHARE, StereoParams
 from emulation.world import World, shared_world
 from segmentation.shape import BerryShape, berry_instances, describe_berry
 from segmentation.shape_eval import ShapeSource, SourceShapes
@@ -58,6 +58,8 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
         "every uncertain choice towards flat (the mean rule, arms to 17 px, 8 mm under the skin)":
             d435(matching=D4Params(max_arm=17), params=StereoParams(ae_rule="mean", subsurface_length=0.008)),
         "no laser speckle (incoherent dots)": d435(params=StereoParams(speckle=False)),
+        "daylight seen in the visible band too (no infrared-cut filter; 0.67 of its signal)":
+            d435(params=StereoParams(visible_share=DAYLIGHT_VISIBLE_SHARE)),
         "no natural texture": d435(texture=flat),
         "indoors (sun 0)": d435(sun=0.0),
         "full sun (sun 1: 18 % of its light from the sky)": d435(sun=1.0),
