@@ -15,8 +15,9 @@ URI options (besides the common seed, at, row, sun, serial, name, drop, timeout_
   speckle=1|0      the projector laser's speckle in each imager (default) or incoherent dots
   ae=percentile|mean
                    auto exposure on the 98th percentile (default) or, as the D4 does, on the mean
-  visible=SHARE    share of daylight's signal the imagers take in the visible band, 0..1 (default 0:
-                   the 850 nm band alone; emulation.stereo.DAYLIGHT_VISIBLE_SHARE, 0.67, is an estimate)
+  visible=SHARE    share of a white surface's daylight signal the imagers take in the visible band,
+                   0 <= SHARE < 1 (default 0: the 850 nm band alone; DAYLIGHT_VISIBLE_SHARE in
+                   emulation.stereo, 0.67, is an estimate)
   preset=NAME      default, high_accuracy, high_density, medium_density (librealsense's visual presets)
   matcher=d4|sgbm  the D4-style matcher (default) or OpenCV SGBM with a sub-pixel refit, to compare
   decimation=N, spatial=1, temporal=1, hole_filling=0|1|2
@@ -153,9 +154,9 @@ class D435Camera(EmulatedCamera):
             sharp = smeared = np.zeros(gbuffer.depth.shape, np.float32)
         visible = None
         if p.visible_share > 0:
-            table = np.zeros(max(len(gbuffer.materials), 1), np.float32)     # row 0: nothing hit
+            table = np.zeros(len(gbuffer.materials), np.float32)     # row 0: nothing hit
             for i, m in enumerate(gbuffer.materials[1:], 1):
-                table[i] = visible_reflectance(m.albedo)
+                table[i] = visible_reflectance(m.linear_albedo())
             visible = table[gbuffer.material]
         return surface_radiance(points, gbuffer.normals, gbuffer.nir, gbuffer.gloss, gbuffer.shininess,
                                 sharp, smeared, projector, to_sun(pose), self.sun, p,
@@ -269,13 +270,17 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     emitter = uri.take("emitter", bool, True)
     speckle = uri.take("speckle", bool, True)
     ae_rule = uri.take("ae", str, "percentile", choices=AE_RULES)
-    visible_share = uri.take("visible", float, 0.0, low=0.0, high=1.0)
+    visible_share = uri.take("visible", float, 0.0, low=0.0)
+    if visible_share >= 1.0:
+        raise ValueError(f"{uri.uri}: option visible={visible_share:g} must be below 1: daylight always has an "
+                         "850 nm part")
     preset = uri.take("preset", str, "default", choices=tuple(PRESETS))
     matcher = uri.take("matcher", str, "d4", choices=MATCHERS)
     if matcher == "sgbm" and "preset" in uri.options:
         raise ValueError(f"{uri.uri}: preset= sets the D4-style matcher; leave it out with matcher=sgbm")
     matching = PRESETS[preset] if matcher == "d4" else SGBMParams()
+    params = StereoParams(speckle=speckle, ae_rule=ae_rule, visible_share=visible_share)
     return D435Camera(world_for(options), serial=options.serial, faults=options.faults, seed=options.seed,
                       name=options.name, depth_size=(w, h), color_size=color_size, fps=fps or 30.0,
-                      sun=options.sun, emitter=emitter, params=StereoParams(speckle=speckle, ae_rule=ae_rule, visible_share=visible_share),
-                      matching=matching, filters=take_filter_options(uri))
+                      sun=options.sun, emitter=emitter, params=params, matching=matching,
+                      filters=take_filter_options(uri))

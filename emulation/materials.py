@@ -10,15 +10,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from sensors.frame import BACKGROUND, FLOWER, GROW_BAG, LEAF, RIPE, STEM, TABLE, UNRIPE
 from emulation.texture import NirTexture
 
 
 @dataclass(frozen=True)
 class Material:
-    """One surface kind. albedo: visible RGB in [0, 1]; nir: 850 nm diffuse reflectance in [0, 1];
-    gloss: specular fraction in [0, 1]; shininess: Phong exponent of the gloss lobe; label: class id;
-    texture: how the NIR reflectance varies over the surface."""
+    """One surface kind. albedo: visible RGB in [0, 1], sRGB-encoded (as a colour picker gives it);
+    nir: 850 nm diffuse reflectance in [0, 1]; gloss: specular fraction in [0, 1]; shininess: Phong
+    exponent of the gloss lobe; label: class id; texture: how the NIR reflectance varies over the
+    surface."""
 
     name: str
     albedo: tuple[float, float, float]
@@ -27,6 +30,11 @@ class Material:
     shininess: float
     label: int
     texture: NirTexture = NirTexture()
+
+    def linear_albedo(self) -> np.ndarray:
+        """The visible albedo as linear reflectance, (3,) float32 RGB (the sRGB transfer undone)."""
+        a = np.asarray(self.albedo, np.float32)
+        return np.where(a <= 0.04045, a / 12.92, ((a + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 # Natural 850 nm texture: achenes about 3 mm apart on the fruit, leaf veins at the scale of the

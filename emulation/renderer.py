@@ -323,8 +323,7 @@ def shade(material: Material, normals: np.ndarray) -> np.ndarray:
     not per-view highlights. Lighting is done on linear albedo and written back as sRGB. Both faces of
     thin parts (leaves, petals) take the sun, as translucent leaves do.
     """
-    albedo = np.asarray(material.albedo, np.float32)
-    linear = np.where(albedo <= 0.04045, albedo / 12.92, ((albedo + 0.055) / 1.055) ** 2.4)
+    linear = material.linear_albedo()
     sun = np.abs(normals @ TO_SUN.astype(np.float32))[:, None]     # |cos| averages 1/2 over facings
     lit = np.clip(linear[None, :] * EXPOSURE * (SKY + (1.0 - SKY) * 2.0 * sun), 0.0, 1.0)
     srgb = np.where(lit <= 0.0031308, lit * 12.92, 1.055 * lit ** (1 / 2.4) - 0.055)

@@ -49,9 +49,10 @@ class StereoParams:
     spot_sigma_rad: float = 0.0022        # blur spot: dots a couple of pixels wide at 848x480 (choice)
     dot_intensity_spread: float = 0.25    # ± brightness of single dots (choice)
     projector_power: float = 1.0          # mean projector irradiance at 1 m: the unit of radiance
-    # Ambient IR at sun = 1 in the same unit. Real full sun in the imagers' band is thousands of times
-    # the projector at 1 m; the scale is a choice: at sun = 1 a plain surface 1 m away keeps about a
-    # quarter of its depth, so sun in [0, 1] spans indoor to a bright polytunnel.
+    # Ambient IR at sun = 1 in the same unit (with visible_share > 0: a white surface's whole daylight
+    # signal, of which 1 − visible_share is 850 nm light). Real full sun in the imagers' band is
+    # thousands of times the projector at 1 m; the scale is a choice: at sun = 1 a plain surface 1 m
+    # away keeps about a quarter of its depth, so sun in [0, 1] spans indoor to a bright polytunnel.
     sun_irradiance: float = 400.0
     # Share of the ambient from the whole sky rather than the sun's direction; None: the day's, from the
     # sun level (emulation.sun.diffuse_share: 0.98 at the default overcast sun, 0.18 in full sun). The
@@ -86,8 +87,9 @@ class StereoParams:
     # The imagers have no infrared-cut filter (D400 Series datasheet: "Visible and IR"), so daylight
     # reaches them in the visible band too: visible_share is the share of a white surface's daylight
     # signal that is visible light; that share reflects with the surface's visible reflectance
-    # (visible_reflectance), the rest with its 850 nm one. 0 (the default): the 850 nm band alone.
-    # The imagers' spectral response is not published; DAYLIGHT_VISIBLE_SHARE is an estimate.
+    # (visible_reflectance), the rest with its 850 nm one, and the natural texture scales both alike.
+    # 0 (the default): the 850 nm band alone. The imagers' spectral response is not published;
+    # DAYLIGHT_VISIBLE_SHARE is an estimate.
     visible_share: float = 0.0
 
     def __post_init__(self) -> None:
@@ -97,8 +99,9 @@ class StereoParams:
             raise ValueError(f"ae_rule={self.ae_rule!r}: use one of {', '.join(AE_RULES)}")
         if not 0.0 < self.ae_setpoint <= 1.0:
             raise ValueError(f"ae_setpoint={self.ae_setpoint} must lie in (0, 1] of full scale")
-        if not 0.0 <= self.visible_share <= 1.0:
-            raise ValueError(f"visible_share={self.visible_share} must lie in [0, 1]")
+        if not 0.0 <= self.visible_share < 1.0:
+            raise ValueError(f"visible_share={self.visible_share} must lie in [0, 1): daylight always has an "
+                             "850 nm part")
         if self.sky_fraction is not None and not 0.0 <= self.sky_fraction <= 1.0:
             raise ValueError(f"sky_fraction={self.sky_fraction} must lie in [0, 1], or be None for the day's")
 
@@ -119,8 +122,8 @@ VISIBLE_BAND_WEIGHTS = (0.37, 0.38, 0.25)     # red, green, blue
 
 
 def visible_reflectance(albedo: np.ndarray) -> np.ndarray:
-    """Reflectance (...,) of visible RGB albedo (..., 3) in [0, 1] as the imagers see it, weighted by
-    VISIBLE_BAND_WEIGHTS."""
+    """Reflectance (...,) of linear visible RGB albedo (..., 3) in [0, 1] (Material.linear_albedo) as the
+    imagers see it, weighted by VISIBLE_BAND_WEIGHTS."""
     return (np.asarray(albedo, np.float32) @ np.asarray(VISIBLE_BAND_WEIGHTS, np.float32)).astype(np.float32)
 
 
@@ -305,10 +308,12 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
         if visible is None:
             raise ValueError("visible_share > 0 needs the surfaces' visible reflectance (visible=)")
         # The kernel reflects the dots and the daylight with one reflectance: give it the daylight's and
-        # scale the dots by nir over it, so that they still reflect with nir.
+        # scale the dots by nir over it, so that they still reflect with nir (daylit >= (1 − share)·nir,
+        # so it is 0 only where nir is).
         nir = np.asarray(nir, np.float32)
         daylit = ((1 - share) * nir + share * np.asarray(visible, np.float32)).astype(np.float32)
-        projector_sharp = np.where(daylit > 0, projector_sharp * nir / np.maximum(daylit, 1e-12), 0.0)
+        projector_sharp = np.divide(projector_sharp * nir, daylit, out=np.zeros(shape, np.float32),
+                                    where=daylit > 0)
         nir = daylit
     out = np.empty(shape, np.float32)
     f32 = np.float32

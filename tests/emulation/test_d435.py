@@ -18,7 +18,7 @@ from emulation.d435 import D435Camera, offset_pose
 from emulation.sgbm import SGBMMatcher, SGBMParams
 from emulation.materials import GLOSSY, GROUND_MAT, MATTE_GREY, Material
 from emulation.scene import Scene, SceneObject
-from emulation.stereo import StereoParams, laser_speckle, speckle_contrast, speckle_texture
+from emulation.stereo import StereoParams, laser_speckle, speckle_contrast, speckle_texture, visible_reflectance
 from emulation.world import World, looking_at_row
 from sensors.frame import RIPE
 
@@ -93,9 +93,34 @@ def test_uri_options_reach_the_camera():
     assert cam.params.visible_share == 0 and open_camera("emulated://d435?visible=0.67").params.visible_share == 0.67
     for bad in ("depth=800x600", "color=100x100", "depth=848x480@25", "emitter=maybe", "colour=off", "preset=hand",
                 "matcher=bm", "decimation=9", "hole_filling=3", "matcher=sgbm&preset=high_density", "ae=p50",
-                "visible=1.5"):
+                "visible=1.5", "visible=-0.2"):
         with pytest.raises(ValueError, match=bad.split("=")[0]):
             open_camera(f"emulated://d435?{bad}")
+
+
+def test_daylight_in_the_visible_band_darkens_a_green_surface_against_a_white_one():
+    # Two matte halves of one wall with the same 850 nm reflectance: alike in the 850 nm band alone; with
+    # the visible band the green one (a leaf's colour) comes out as dark as its mixed reflectance says.
+    green = Material("green", (0.16, 0.38, 0.10), 0.5, 0.0, 1.0, RIPE)
+    white = Material("white", (0.9, 0.9, 0.9), 0.5, 0.0, 1.0, RIPE)
+
+    def half(material: Material, side: float) -> SceneObject:
+        box = trimesh.creation.box((3.0, 0.01, 3.0))
+        box.apply_translation((side * 1.5, 0.8, HEIGHT))
+        return SceneObject(box, material)
+
+    def ratio(share: float) -> float:
+        cam = camera([half(green, -1), half(white, 1)], sun=0.3, emitter=False,
+                     params=StereoParams(visible_share=share), texture=lambda p: np.ones(len(p), np.float32))
+        ir = one_frame(cam).ir.astype(np.float64)
+        w = ir.shape[1]
+        return ir[60:180, w // 8:w * 3 // 8].mean() / ir[60:180, w * 5 // 8:w * 7 // 8].mean()
+
+    mixed = lambda m: 0.33 * 0.5 + 0.67 * float(visible_reflectance(m.linear_albedo()))   # noqa: E731
+    assert ratio(0.0) == pytest.approx(1.0, abs=0.03)
+    assert ratio(0.67) == pytest.approx(mixed(green) / mixed(white), rel=0.05)
+    with pytest.raises(ValueError, match="visible"):
+        open_camera("emulated://d435?visible=1")
 
 
 def test_textured_matte_plane_at_half_a_metre_within_one_percent():

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sensors.geometry import Intrinsics
+from emulation.materials import RIPE_BERRY
 from emulation.projector import dot_pattern
 from emulation.stereo import (StereoParams, auto_exposure, depth_from_disparity, expose, laser_speckle,
                               projector_irradiance, speckle_contrast, speckle_texture, subsurface_scatter,
@@ -111,8 +112,8 @@ def test_daylight_in_the_visible_band_reflects_with_the_visible_albedo_and_the_d
     shadow, sk = open_shadow_map(0.5)
     sharp, smeared = projector_irradiance(points, normals, np.zeros(3), PATTERN, shadow, sk, PARAMS)
     shape = points.shape[:2]
-    berry = visible_reflectance((0.72, 0.05, 0.06))          # a ripe berry: red in the visible, 0.75 at 850 nm
-    assert 0.25 < berry < 0.35
+    berry = visible_reflectance(RIPE_BERRY.linear_albedo())  # red in the visible, 0.75 at 850 nm
+    assert 0.15 < berry < 0.22
 
     def radiance(sun: float, share: float, gloss: float = 0.0, dots: bool = True) -> np.ndarray:
         light = sharp if dots else np.zeros_like(sharp)
@@ -132,6 +133,9 @@ def test_daylight_in_the_visible_band_reflects_with_the_visible_albedo_and_the_d
     darkening = lambda gloss: radiance(0.5, 0.0, gloss, False) - radiance(0.5, 0.67, gloss, False)  # noqa: E731
     assert darkening(0.0).min() > 0
     np.testing.assert_allclose(darkening(0.35), 0.65 * darkening(0.0), rtol=1e-4)
+    # ... and the dots, whether diffuse or in the projector's highlight, are what they were indoors.
+    np.testing.assert_allclose(radiance(0.5, 0.67, 0.35) - radiance(0.5, 0.67, 0.35, dots=False),
+                               radiance(0.0, 0.0, 0.35), rtol=1e-4, atol=1e-4)
     with pytest.raises(ValueError, match="visible"):
         surface_radiance(points, normals, np.full(shape, 0.75, np.float32), np.zeros(shape, np.float32),
                          np.ones(shape, np.float32), sharp, smeared, np.zeros(3, np.float32),
@@ -191,8 +195,9 @@ def test_params_are_checked():
         StereoParams(baseline=0.0)
     with pytest.raises(ValueError, match="sky_fraction"):
         StereoParams(sky_fraction=1.2)
-    with pytest.raises(ValueError, match="visible_share"):
-        StereoParams(visible_share=1.5)
+    for share in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="visible_share"):
+            StereoParams(visible_share=share)
 
 
 def test_subsurface_scattering_spreads_the_dots_on_fruit_only():
