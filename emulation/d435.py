@@ -272,8 +272,8 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     ae_rule = uri.take("ae", str, "percentile", choices=AE_RULES)
     visible_share = uri.take("visible", float, 0.0, low=0.0)
     if visible_share >= 1.0:
-        raise ValueError(f"{uri.uri}: option visible={visible_share:g} must be below 1: daylight always has an "
-                         "850 nm part")
+        raise ValueError(f"{uri.uri}: option visible={uri.options['visible']!r} must be below 1: daylight always "
+                         "has a near-infrared part")
     preset = uri.take("preset", str, "default", choices=tuple(PRESETS))
     matcher = uri.take("matcher", str, "d4", choices=MATCHERS)
     if matcher == "sgbm" and "preset" in uri.options:

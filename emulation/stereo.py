@@ -50,7 +50,7 @@ class StereoParams:
     dot_intensity_spread: float = 0.25    # ± brightness of single dots (choice)
     projector_power: float = 1.0          # mean projector irradiance at 1 m: the unit of radiance
     # Ambient IR at sun = 1 in the same unit (with visible_share > 0: a white surface's whole daylight
-    # signal, of which 1 − visible_share is 850 nm light). Real full sun in the imagers' band is
+    # signal, of which 1 − visible_share is near-infrared light, taken to reflect as 850 nm light does). Real full sun in the imagers' band is
     # thousands of times the projector at 1 m; the scale is a choice: at sun = 1 a plain surface 1 m
     # away keeps about a quarter of its depth, so sun in [0, 1] spans indoor to a bright polytunnel.
     sun_irradiance: float = 400.0
@@ -100,8 +100,8 @@ class StereoParams:
         if not 0.0 < self.ae_setpoint <= 1.0:
             raise ValueError(f"ae_setpoint={self.ae_setpoint} must lie in (0, 1] of full scale")
         if not 0.0 <= self.visible_share < 1.0:
-            raise ValueError(f"visible_share={self.visible_share} must lie in [0, 1): daylight always has an "
-                             "850 nm part")
+            raise ValueError(f"visible_share={self.visible_share} must lie in [0, 1): daylight always has a "
+                             "near-infrared part")
         if self.sky_fraction is not None and not 0.0 <= self.sky_fraction <= 1.0:
             raise ValueError(f"sky_fraction={self.sky_fraction} must lie in [0, 1], or be None for the day's")
 
