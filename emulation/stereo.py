@@ -50,9 +50,10 @@ class StereoParams:
     dot_intensity_spread: float = 0.25    # ± brightness of single dots (choice)
     projector_power: float = 1.0          # mean projector irradiance at 1 m: the unit of radiance
     # Ambient IR at sun = 1 in the same unit (with visible_share > 0: a white surface's whole daylight
-    # signal, of which 1 − visible_share is near-infrared light, taken to reflect as 850 nm light does). Real full sun in the imagers' band is
-    # thousands of times the projector at 1 m; the scale is a choice: at sun = 1 a plain surface 1 m
-    # away keeps about a quarter of its depth, so sun in [0, 1] spans indoor to a bright polytunnel.
+    # signal, of which 1 − visible_share is near-infrared light, taken to reflect as 850 nm light does).
+    # Real full sun in the imagers' band is thousands of times the projector at 1 m; the scale is a
+    # choice: at sun = 1 a plain surface 1 m away keeps about a quarter of its depth, so sun in [0, 1]
+    # spans indoor to a bright polytunnel.
     sun_irradiance: float = 400.0
     # Share of the ambient from the whole sky rather than the sun's direction; None: the day's, from the
     # sun level (emulation.sun.diffuse_share: 0.98 at the default overcast sun, 0.18 in full sun). The

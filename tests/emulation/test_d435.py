@@ -93,7 +93,7 @@ def test_uri_options_reach_the_camera():
     assert cam.params.visible_share == 0 and open_camera("emulated://d435?visible=0.67").params.visible_share == 0.67
     for bad in ("depth=800x600", "color=100x100", "depth=848x480@25", "emitter=maybe", "colour=off", "preset=hand",
                 "matcher=bm", "decimation=9", "hole_filling=3", "matcher=sgbm&preset=high_density", "ae=p50",
-                "visible=1.5", "visible=-0.2"):
+                "visible=1", "visible=-0.2"):
         with pytest.raises(ValueError, match=bad.split("=")[0]):
             open_camera(f"emulated://d435?{bad}")
 
@@ -119,8 +119,6 @@ def test_daylight_in_the_visible_band_darkens_a_green_surface_against_a_white_on
     mixed = lambda m: 0.33 * 0.5 + 0.67 * float(visible_reflectance(m.linear_albedo()))   # noqa: E731
     assert ratio(0.0) == pytest.approx(1.0, abs=0.03)
     assert ratio(0.67) == pytest.approx(mixed(green) / mixed(white), rel=0.05)
-    with pytest.raises(ValueError, match="visible"):
-        open_camera("emulated://d435?visible=1")
 
 
 def test_textured_matte_plane_at_half_a_metre_within_one_percent():
