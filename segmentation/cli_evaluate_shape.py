@@ -6,15 +6,16 @@ plot and normal-change-rate pictures for any set of cameras or recordings.
 
 The work is done by segmentation.shape_eval (evaluate_shape, write_report). Besides the paper's table, the
 ratios to the simulated sensor are given per distance band (--distance-bands), as a sensor's shape
-fidelity depends on how far the berries are.
+fidelity depends on how far the berries are. --instrument as-seen fits each single view's ellipsoid to the
+view as it is seen, the other reading of the paper's procedure (segmentation.shape_eval.INSTRUMENTS).
 """
 from __future__ import annotations
 
 import argparse
 
 from segmentation.shape import OutlierFilter
-from segmentation.shape_eval import (DISTANCE_BANDS, distance_bands, evaluate_shape, format_report, stop_positions,
-                                     write_report)
+from segmentation.shape_eval import (DISTANCE_BANDS, INSTRUMENTS, distance_bands, evaluate_shape, format_report,
+                                     stop_positions, write_report)
 from sensors.arguments import COUNT, FRACTION, NON_NEGATIVE, POSITIVE, SEED, number
 from sensors.outputs import check_output_folder, input_paths, staged_folder
 
@@ -42,6 +43,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--distance-bands", type=POSITIVE, nargs="+", default=list(DISTANCE_BANDS), metavar="M",
                         help="edges (m, increasing) of the distance bands the ratios are also given by "
                              f"(default {' '.join(f'{e:g}' for e in DISTANCE_BANDS)})")
+    parser.add_argument("--instrument", choices=INSTRUMENTS, default=INSTRUMENTS[0],
+                        help="how a single view is measured: completed (default: completed by its mirror image "
+                             "and fitted to its surface, so that half a berry and noise do not change the shape) "
+                             "or as-seen (the minimum-volume ellipsoid holding every cleaned point as it is seen, "
+                             "the other reading of the paper's procedure; noise grows it)")
     parser.add_argument("--full-scans", action="store_true",
                         help="sources are complete 3D scans: fit whole ellipsoids, not half ones")
     parser.add_argument("--out", default="shape-eval", metavar="DIR",
@@ -58,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_folder(args.out, inputs, args.overwrite, "--out")
     positions = stop_positions(args.start, args.step, args.stops)
     results = evaluate_shape(args.camera, positions, seed=args.seed, half=not args.full_scans,
-                             degree=args.degree,
+                             degree=args.degree, instrument=args.instrument,
                              params=OutlierFilter(min_points=args.min_points, max_occluded=args.max_occluded),
                              progress=not args.quiet)
     with staged_folder(args.out, inputs, args.overwrite, "--out") as folder:

@@ -32,12 +32,23 @@ from sensors.errors import CameraDisconnected
 from sensors.frame import RIPE, RGBDFrame
 from sensors.motion import frames_at
 from sensors.uri import parse_uri
-from segmentation.shape import (MARGIN_READING, BerryShape, OutlierFilter, berry_instances, describe_berry, frame_cloud,
-                                normal_change_rate)
+from segmentation.shape import (MARGIN_READING, BerryShape, BerryView, OutlierFilter, berry_instances, describe_berry,
+                                frame_cloud, normal_change_rate)
 from segmentation.stops import camera_and_platform
 
 TRUTH = "truth"
 TRUTH_CAMERA = "emulated://paper?reflectance=0"
+
+# How a single view is measured. The paper fits "the minimum volume ellipsoid ... which holds all the
+# points" and "compensate[s] for partial views by using only half of the ellipsoid". "completed": the
+# view is completed by its mirror image about the rim plane and the ellipsoid fitted to its surface
+# within the 1 mm margin (segmentation.shape.berry_ellipsoid), so that half a berry scores as the whole
+# and depth noise does not grow the ellipsoid. "as-seen": the ellipsoid holds every cleaned point of
+# the view as it is seen, which lies on its half facing the camera: a cap, which noise thickens across
+# the berry's depth. Both give the paper's radii for its own simulated sensor (σ = 5 mm); "as-seen"
+# its roundness more nearly (README, "The paper's ellipsoid read as seen"), and its ratios of a
+# low-noise sensor to that simulated one differ, as noise thickens only the caps.
+INSTRUMENTS = ("completed", "as-seen")
 
 # The paper's Table of average shape characteristics: roundness mean, sd, normalised radii.
 PAPER = {
@@ -92,7 +103,7 @@ class SourceShapes:
     """The berries of one source. berries: their shape indicators; keys: (stop, berry id) of each, so
     that sources compare on the same berries; frames: frames measured; model: the device model;
     example: (organised points (H, W, 3), ripe berry instance ids (H, W)) of the frame with the most
-    berry points, for pictures."""
+    berry points, for pictures; instrument: how single views were measured (INSTRUMENTS)."""
 
     source: ShapeSource
     berries: list[BerryShape] = field(default_factory=list)
@@ -100,6 +111,7 @@ class SourceShapes:
     frames: int = 0
     model: str = ""
     example: Optional[tuple[np.ndarray, np.ndarray]] = None
+    instrument: str = INSTRUMENTS[0]
 
     def _values(self, name: str) -> np.ndarray:
         return np.array([getattr(b, name) for b in self.berries], np.float64)
@@ -160,18 +172,29 @@ def source_frames(source: ShapeSource, positions: Sequence[float]) -> Iterator[R
     return (frame for _, frame in source_stops(source, positions))
 
 
+def describe(berry: BerryView, instrument: str = INSTRUMENTS[0], half: bool = True, degree: int = 10,
+             reading: str = MARGIN_READING) -> BerryShape:
+    """The shape indicators of one berry as `instrument` measures it (half: a single view; a complete
+    scan is fitted whole by either instrument)."""
+    # As seen, a single view is fitted whole, as a complete scan is.
+    return describe_berry(berry, half=half and instrument == "completed", degree=degree, reading=reading)
+
+
 def measure_source(source: ShapeSource, positions: Sequence[float], half: bool = True, degree: int = 10,
                    params: OutlierFilter = OutlierFilter(), progress: bool = True,
-                   reading: str = MARGIN_READING) -> SourceShapes:
+                   reading: str = MARGIN_READING, instrument: str = INSTRUMENTS[0]) -> SourceShapes:
     """Shape indicators of every ripe berry the source sees over the stops (reading: how roundness
-    takes the 1 mm margin, segmentation.shape.MARGIN_READINGS)."""
+    takes the 1 mm margin, segmentation.shape.MARGIN_READINGS; instrument: how a single view is
+    measured, INSTRUMENTS)."""
+    if instrument not in INSTRUMENTS:
+        raise ValueError(f"instrument {instrument!r}: use one of {', '.join(INSTRUMENTS)}")
     with threadpool_limits(1):    # many small matrices: BLAS threads only contend (10-100x slower)
-        return _measure(source, positions, half, degree, params, progress, reading)
+        return _measure(source, positions, half, degree, params, progress, reading, instrument)
 
 
 def _measure(source: ShapeSource, positions: Sequence[float], half: bool, degree: int,
-             params: OutlierFilter, progress: bool, reading: str = MARGIN_READING) -> SourceShapes:
-    result = SourceShapes(source)
+             params: OutlierFilter, progress: bool, reading: str, instrument: str) -> SourceShapes:
+    result = SourceShapes(source, instrument=instrument)
     best = 0
     for stop, frame in tqdm(source_stops(source, positions), total=len(positions), desc=source.name,
                             unit="stop", disable=not progress, leave=False):
@@ -180,7 +203,7 @@ def _measure(source: ShapeSource, positions: Sequence[float], half: bool, degree
         berries = berry_instances(frame, truth_depth=source.truth, params=params)
         for instance, berry in berries.items():
             try:
-                result.berries.append(describe_berry(berry, half=half, degree=degree, reading=reading))
+                result.berries.append(describe(berry, instrument, half, degree, reading))
             except ValueError:
                 continue                                  # degenerate after clean-up (a flat sliver)
             result.keys.append((stop, instance))
@@ -193,16 +216,18 @@ def _measure(source: ShapeSource, positions: Sequence[float], half: bool, degree
 
 def evaluate_shape(sources: Sequence[str], positions: Sequence[float], seed: Optional[int] = 0,
                    half: bool = True, degree: int = 10, params: OutlierFilter = OutlierFilter(),
-                   progress: bool = True, reading: str = MARGIN_READING) -> list[SourceShapes]:
+                   progress: bool = True, reading: str = MARGIN_READING,
+                   instrument: str = INSTRUMENTS[0]) -> list[SourceShapes]:
     """Shape indicators of each source over the same stops (positions in metres along the row of the
-    farm `seed`). half: single views (the sensors); False for complete 3D scans."""
+    farm `seed`). half: single views (the sensors); False for complete 3D scans. instrument: how a
+    single view is measured (INSTRUMENTS)."""
     if not sources:
         raise ValueError("name at least one source: a camera URI, replay://FILE?camera=NAME, or truth")
     if not positions:
         raise ValueError("need at least one stop position")
     parsed = [parse_source(s, seed) for s in sources]
     return [measure_source(s, positions, half=half, degree=degree, params=params, progress=progress,
-                           reading=reading) for s in parsed]
+                           reading=reading, instrument=instrument) for s in parsed]
 
 
 def stop_positions(start: float, step: float, count: int) -> list[float]:
@@ -237,7 +262,7 @@ def table_rows(results: Sequence[SourceShapes]) -> list[dict]:
         paper = PAPER.get(r.paper) if r.paper else None
         ratio_r, ratio_small, common = r.relative_to(ref) if ref is not None else (float("nan"),) * 2 + (0,)
         rows.append({
-            "source": r.source.name, "frames": r.frames, "berries": len(r.berries),
+            "source": r.source.name, "instrument": r.instrument, "frames": r.frames, "berries": len(r.berries),
             "roundness_mean": mean, "roundness_sd": sd, "radii": [float(x) for x in r.radii],
             "relative_to": ref.source.name if ref is not None else "", "common_berries": common,
             "roundness_ratio": ratio_r, "smallest_radius_ratio": ratio_small,
@@ -327,6 +352,9 @@ def format_table(results: Sequence[SourceShapes]) -> str:
     note = (f"\n×R, ×r₁: mean roundness and mean smallest normalised radius over those of {ref.source.name} "
             "on the same berries (same stop, same berry); paper ×: the paper's rows over its simu − reflectance.\n"
             if ref is not None else "")
+    if any(r.instrument == "as-seen" for r in results):
+        note += ("\nInstrument: as seen, the minimum-volume ellipsoid holding every cleaned point of each view as "
+                 "it is seen (not completed by its mirror image; noise grows it).\n")
     return "\n".join(lines) + "\n" + note
 
 
@@ -347,14 +375,15 @@ def write_table_csv(results: Sequence[SourceShapes], path: str | Path) -> Path:
         writer.writerow(["source", "frames", "berries", "roundness_mean", "roundness_sd",
                          "radius_1", "radius_2", "radius_3", "relative_to", "common_berries", "roundness_ratio",
                          "smallest_radius_ratio", "paper_row", "paper_roundness_mean", "paper_roundness_sd",
-                         "paper_roundness_ratio", "paper_smallest_radius_ratio"])
+                         "paper_roundness_ratio", "paper_smallest_radius_ratio", "instrument"])
         num = _csv_number
         for row in table_rows(results):
             writer.writerow([row["source"], row["frames"], row["berries"], num(row["roundness_mean"]),
                              num(row["roundness_sd"]), *(num(x) for x in row["radii"]), row["relative_to"],
                              row["common_berries"], num(row["roundness_ratio"]), num(row["smallest_radius_ratio"]),
                              row["paper_row"], num(row["paper_roundness_mean"]), num(row["paper_roundness_sd"]),
-                             num(row["paper_roundness_ratio"]), num(row["paper_smallest_radius_ratio"])])
+                             num(row["paper_roundness_ratio"]), num(row["paper_smallest_radius_ratio"]),
+                             row["instrument"]])
     return path
 
 

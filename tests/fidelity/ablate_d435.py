@@ -3,7 +3,7 @@ same ripe berries with one mechanism changed at a time, relative to the paper's 
 without reflectance (emulated://paper?reflectance=0), as `berrysense evaluate-shape` measures them.
 
     bash .ci/env python -m tests.fidelity.ablate_d435 [--seed 3] [--stops 8] [--step 0.4] [--sun 0.3]
-                                                      [--only WORDS ...]
+                                                      [--instrument completed|as-seen] [--only WORDS ...]
 
 Prints a Markdown table: berries measured by both, mean roundness and mean smallest normalised radius
 over the simulated sensor's on the same berries (×R, ×r₁) with their bootstrap standard errors, and
@@ -24,8 +24,8 @@ from emulation.paper import PaperCamera, PaperParams
 from emulation.sgbm import SGBMParams
 from emulation.stereo import DAYLIGHT_VISIBLE_SHARE, StereoParams
 from emulation.world import World, shared_world
-from segmentation.shape import BerryShape, berry_instances, describe_berry
-from segmentation.shape_eval import ShapeSource, SourceShapes
+from segmentation.shape import BerryShape, berry_instances
+from segmentation.shape_eval import INSTRUMENTS, ShapeSource, SourceShapes, describe
 from sensors.motion import frames_at
 from sensors.realsense_filters import FilterSettings
 from sensors.registry import open_platform
@@ -71,21 +71,22 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
     }
 
 
-def frame_shapes(frame, truth: bool = False) -> dict[int, BerryShape]:
-    """{instance: shape} of the ripe berries of one frame, as `berrysense evaluate-shape` describes
-    them (truth: of its noise-free truth depth)."""
+def frame_shapes(frame, truth: bool = False, instrument: str = INSTRUMENTS[0]) -> dict[int, BerryShape]:
+    """{instance: shape} of the ripe berries of one frame, as `berrysense evaluate-shape --instrument`
+    describes them (truth: of its noise-free truth depth)."""
     out = {}
     with threadpool_limits(1):
         for instance, berry in berry_instances(frame, truth_depth=truth).items():
             try:
-                shape = describe_berry(berry)
+                shape = describe(berry, instrument)
             except ValueError:
                 continue                              # degenerate after clean-up
             out[instance] = shape
     return out
 
 
-def measure(camera, positions: list[float], seed: int, truth: bool = False) -> dict:
+def measure(camera, positions: list[float], seed: int, truth: bool = False,
+            instrument: str = INSTRUMENTS[0]) -> dict:
     """{(stop, instance): shape} of the ripe berries seen, the camera moved to each position by the
     emulated platform of farm `seed`."""
     out = {}
@@ -93,7 +94,7 @@ def measure(camera, positions: list[float], seed: int, truth: bool = False) -> d
     with platform:
         for stop, (_, frame) in enumerate(frames_at(camera, positions, platform)):
             if frame is not None:                     # None: the camera gave no frame at this stop
-                out.update({(stop, k): v for k, v in frame_shapes(frame, truth).items()})
+                out.update({(stop, k): v for k, v in frame_shapes(frame, truth, instrument).items()})
     return out
 
 
@@ -129,21 +130,24 @@ def main() -> None:
     parser.add_argument("--start", type=float, default=1.0)
     parser.add_argument("--step", type=float, default=0.4)
     parser.add_argument("--sun", type=float, default=0.3)
+    parser.add_argument("--instrument", choices=INSTRUMENTS, default=INSTRUMENTS[0],
+                        help="how single views are measured (berrysense evaluate-shape --instrument)")
     parser.add_argument("--only", nargs="+", default=[], metavar="WORDS",
                         help="run the default and the variants whose names contain any of these words")
     args = parser.parse_args()
     world = shared_world(args.seed)
     positions = [args.start + i * args.step for i in range(args.stops)]
-    reference = measure(PaperCamera(world, PaperParams(reflectance=False), seed=args.seed), positions, args.seed)
+    reference = measure(PaperCamera(world, PaperParams(reflectance=False), seed=args.seed), positions, args.seed,
+                        instrument=args.instrument)
     print(f"farm seed {args.seed}, {args.stops} stops from {args.start} m every {args.step} m, sun {args.sun}; "
-          f"reference emulated://paper?reflectance=0 ({len(reference)} berries)\n")
+          f"reference emulated://paper?reflectance=0 ({len(reference)} berries); instrument {args.instrument}\n")
     print("| D435 variant | berries | ×R | ×r₁ | Δ×R | Δ×r₁ |")
     print("|---|---|---|---|---|---|")
     base = None
     chosen = {name: make for name, make in variants(world, args.seed, args.sun).items()
               if name.startswith("default") or not args.only or any(word in name for word in args.only)}
     for name, make in chosen.items():
-        shapes = measure(make(), positions, args.seed)
+        shapes = measure(make(), positions, args.seed, instrument=args.instrument)
         n, r, r1 = ratios(shapes, reference)
         se, se1 = standard_errors(shapes, reference)
         base = base or (r, r1)

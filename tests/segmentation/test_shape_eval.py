@@ -60,6 +60,25 @@ def test_table_puts_the_papers_figures_beside_ours(results):
     assert f"×{rows[0]['roundness_ratio']:.2f}" in text and "×1.54" in text
 
 
+def test_as_seen_the_instrument_measures_a_cap_that_noise_thickens(results):
+    """The ellipsoid of a view as it is seen is a cap's, much flatter than the whole berry, and σ = 5 mm
+    of noise grows it across the berry's depth, where the completed view keeps the smallest radius near
+    the truth's."""
+    seen = evaluate_shape(["truth:" + CAMERA, CAMERA + "&reflectance=0"], POSITIONS, seed=0, params=CLEAN,
+                             progress=False, instrument="as-seen")
+    small = lambda r: np.mean([b.radii[0] for b in r.berries])    # noqa: E731
+    (truth, noisy), (cap, noisy_cap) = results, seen
+    assert [r.instrument for r in seen] == ["as-seen"] * 2 and truth.instrument == "completed"
+    assert cap.keys == truth.keys and noisy_cap.keys == noisy.keys          # the same berries, measured otherwise
+    assert small(cap) < small(truth) - 0.08                                  # a cap, not the whole berry
+    assert small(noisy_cap) > small(cap) + 0.08                              # the noise thickens it ...
+    assert abs(small(noisy) - small(truth)) < 0.05                           # ... where completing it does not
+    assert "Instrument: as seen" in format_table(seen) and "Instrument" not in format_table(results)
+    assert table_rows(seen)[0]["instrument"] == "as-seen"
+    with pytest.raises(ValueError, match="completed, as-seen"):
+        evaluate_shape(["truth"], POSITIONS, instrument="raw", progress=False)
+
+
 def _shapes(name, uri, berries):
     """A SourceShapes of berries given as {(stop, id): (distance m, roundness, smallest radius)}."""
     out = SourceShapes(ShapeSource(name, uri))
@@ -171,6 +190,8 @@ def test_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert "each larger than the one before" in capsys.readouterr().err
     assert main(["evaluate-shape", "--out", str(out)]) == 2
     assert "--camera" in capsys.readouterr().err
+    assert main(["evaluate-shape", "--camera", CAMERA, "--instrument", "raw", "--out", str(out)]) == 2
+    assert "as-seen" in capsys.readouterr().err
 
 
 def test_command_takes_its_sources_from_a_run_config(tmp_path, capsys):
