@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 
 from segmentation.shape import OutlierFilter
-from segmentation.shape_eval import (DISTANCE_BANDS, INSTRUMENTS, distance_bands, evaluate_shape, format_report,
-                                     stop_positions, write_report)
+from segmentation.shape_eval import (COMPLETED, DISTANCE_BANDS, INSTRUMENTS, check_instrument, distance_bands,
+                                     evaluate_shape, format_report, stop_positions, write_report)
 from sensors.arguments import COUNT, FRACTION, NON_NEGATIVE, POSITIVE, SEED, number
 from sensors.outputs import check_output_folder, input_paths, staged_folder
 
@@ -43,7 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--distance-bands", type=POSITIVE, nargs="+", default=list(DISTANCE_BANDS), metavar="M",
                         help="edges (m, increasing) of the distance bands the ratios are also given by "
                              f"(default {' '.join(f'{e:g}' for e in DISTANCE_BANDS)})")
-    parser.add_argument("--instrument", choices=INSTRUMENTS, default=INSTRUMENTS[0],
+    parser.add_argument("--instrument", choices=INSTRUMENTS, default=COMPLETED,
                         help="how a single view is measured: completed (default: completed by its mirror image "
                              "and fitted to its surface, so that half a berry and noise do not change the shape) "
                              "or as-seen (the minimum-volume ellipsoid holding every cleaned point as it is seen, "
@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.camera:
         raise ValueError("name at least one source with --camera URI (or camera = [...] in --config)")
     distance_bands(args.distance_bands)                   # bad edges are refused before any frame
+    check_instrument(args.instrument, half=not args.full_scans)
     inputs = input_paths(args.camera, args.config)
     check_output_folder(args.out, inputs, args.overwrite, "--out")
     positions = stop_positions(args.start, args.step, args.stops)

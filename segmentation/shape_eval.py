@@ -40,15 +40,15 @@ TRUTH = "truth"
 TRUTH_CAMERA = "emulated://paper?reflectance=0"
 
 # How a single view is measured. The paper fits "the minimum volume ellipsoid ... which holds all the
-# points" and "compensate[s] for partial views by using only half of the ellipsoid". "completed": the
+# points" and "compensate[s] for partial views by using only half of the ellipsoid". COMPLETED: the
 # view is completed by its mirror image about the rim plane and the ellipsoid fitted to its surface
 # within the 1 mm margin (segmentation.shape.berry_ellipsoid), so that half a berry scores as the whole
-# and depth noise does not grow the ellipsoid. "as-seen": the ellipsoid holds every cleaned point of
-# the view as it is seen, which lies on its half facing the camera: a cap, which noise thickens across
-# the berry's depth. Both give the paper's radii for its own simulated sensor (σ = 5 mm); "as-seen"
-# its roundness more nearly (README, "The paper's ellipsoid read as seen"), and its ratios of a
-# low-noise sensor to that simulated one differ, as noise thickens only the caps.
-INSTRUMENTS = ("completed", "as-seen")
+# and depth noise does not grow the ellipsoid. AS_SEEN: the ellipsoid holds every cleaned point of the
+# view as it is seen, which lies on its half facing the camera: a cap, which noise thickens across the
+# berry's depth. Both give the paper's radii for its own simulated sensor (σ = 5 mm), and AS_SEEN its
+# roundness more nearly; as noise thickens only the caps, the ratios of a low-noise sensor to that
+# simulated one are not the same in the two readings (README, "The paper's ellipsoid read as seen").
+COMPLETED, AS_SEEN = INSTRUMENTS = ("completed", "as-seen")
 
 # The paper's Table of average shape characteristics: roundness mean, sd, normalised radii.
 PAPER = {
@@ -111,7 +111,7 @@ class SourceShapes:
     frames: int = 0
     model: str = ""
     example: Optional[tuple[np.ndarray, np.ndarray]] = None
-    instrument: str = INSTRUMENTS[0]
+    instrument: str = COMPLETED
 
     def _values(self, name: str) -> np.ndarray:
         return np.array([getattr(b, name) for b in self.berries], np.float64)
@@ -172,22 +172,33 @@ def source_frames(source: ShapeSource, positions: Sequence[float]) -> Iterator[R
     return (frame for _, frame in source_stops(source, positions))
 
 
-def describe(berry: BerryView, instrument: str = INSTRUMENTS[0], half: bool = True, degree: int = 10,
-             reading: str = MARGIN_READING) -> BerryShape:
-    """The shape indicators of one berry as `instrument` measures it (half: a single view; a complete
-    scan is fitted whole by either instrument)."""
+def check_instrument(instrument: str, half: bool = True) -> str:
+    """The instrument, checked: one of INSTRUMENTS, and AS_SEEN only for single views (half), as a
+    complete scan is always fitted whole."""
+    if instrument not in INSTRUMENTS:
+        raise ValueError(f"instrument {instrument!r}: use one of {', '.join(INSTRUMENTS)}")
+    if instrument == AS_SEEN and not half:
+        raise ValueError("instrument as-seen measures single views; complete scans (--full-scans) are always "
+                         "fitted whole, so leave the instrument at completed")
+    return instrument
+
+
+def describe_view(berry: BerryView, instrument: str = COMPLETED, half: bool = True, degree: int = 10,
+                  reading: str = MARGIN_READING) -> BerryShape:
+    """The shape indicators of one berry as `instrument` (INSTRUMENTS) measures it; half: a single
+    view, False: a complete scan, fitted whole."""
+    check_instrument(instrument, half)
     # As seen, a single view is fitted whole, as a complete scan is.
-    return describe_berry(berry, half=half and instrument == "completed", degree=degree, reading=reading)
+    return describe_berry(berry, half=half and instrument == COMPLETED, degree=degree, reading=reading)
 
 
 def measure_source(source: ShapeSource, positions: Sequence[float], half: bool = True, degree: int = 10,
                    params: OutlierFilter = OutlierFilter(), progress: bool = True,
-                   reading: str = MARGIN_READING, instrument: str = INSTRUMENTS[0]) -> SourceShapes:
+                   reading: str = MARGIN_READING, instrument: str = COMPLETED) -> SourceShapes:
     """Shape indicators of every ripe berry the source sees over the stops (reading: how roundness
     takes the 1 mm margin, segmentation.shape.MARGIN_READINGS; instrument: how a single view is
     measured, INSTRUMENTS)."""
-    if instrument not in INSTRUMENTS:
-        raise ValueError(f"instrument {instrument!r}: use one of {', '.join(INSTRUMENTS)}")
+    check_instrument(instrument, half)                    # before any frame
     with threadpool_limits(1):    # many small matrices: BLAS threads only contend (10-100x slower)
         return _measure(source, positions, half, degree, params, progress, reading, instrument)
 
@@ -203,7 +214,7 @@ def _measure(source: ShapeSource, positions: Sequence[float], half: bool, degree
         berries = berry_instances(frame, truth_depth=source.truth, params=params)
         for instance, berry in berries.items():
             try:
-                result.berries.append(describe(berry, instrument, half, degree, reading))
+                result.berries.append(describe_view(berry, instrument, half, degree, reading))
             except ValueError:
                 continue                                  # degenerate after clean-up (a flat sliver)
             result.keys.append((stop, instance))
@@ -217,7 +228,7 @@ def _measure(source: ShapeSource, positions: Sequence[float], half: bool, degree
 def evaluate_shape(sources: Sequence[str], positions: Sequence[float], seed: Optional[int] = 0,
                    half: bool = True, degree: int = 10, params: OutlierFilter = OutlierFilter(),
                    progress: bool = True, reading: str = MARGIN_READING,
-                   instrument: str = INSTRUMENTS[0]) -> list[SourceShapes]:
+                   instrument: str = COMPLETED) -> list[SourceShapes]:
     """Shape indicators of each source over the same stops (positions in metres along the row of the
     farm `seed`). half: single views (the sensors); False for complete 3D scans. instrument: how a
     single view is measured (INSTRUMENTS)."""
@@ -352,7 +363,7 @@ def format_table(results: Sequence[SourceShapes]) -> str:
     note = (f"\n×R, ×r₁: mean roundness and mean smallest normalised radius over those of {ref.source.name} "
             "on the same berries (same stop, same berry); paper ×: the paper's rows over its simu − reflectance.\n"
             if ref is not None else "")
-    if any(r.instrument == "as-seen" for r in results):
+    if any(r.instrument == AS_SEEN for r in results):
         note += ("\nInstrument: as seen, the minimum-volume ellipsoid holding every cleaned point of each view as "
                  "it is seen (not completed by its mirror image; noise grows it).\n")
     return "\n".join(lines) + "\n" + note

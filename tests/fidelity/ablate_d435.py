@@ -25,7 +25,7 @@ from emulation.sgbm import SGBMParams
 from emulation.stereo import DAYLIGHT_VISIBLE_SHARE, StereoParams
 from emulation.world import World, shared_world
 from segmentation.shape import BerryShape, berry_instances
-from segmentation.shape_eval import INSTRUMENTS, ShapeSource, SourceShapes, describe
+from segmentation.shape_eval import COMPLETED, INSTRUMENTS, ShapeSource, SourceShapes, describe_view
 from sensors.motion import frames_at
 from sensors.realsense_filters import FilterSettings
 from sensors.registry import open_platform
@@ -71,14 +71,14 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
     }
 
 
-def frame_shapes(frame, truth: bool = False, instrument: str = INSTRUMENTS[0]) -> dict[int, BerryShape]:
+def frame_shapes(frame, truth: bool = False, instrument: str = COMPLETED) -> dict[int, BerryShape]:
     """{instance: shape} of the ripe berries of one frame, as `berrysense evaluate-shape --instrument`
     describes them (truth: of its noise-free truth depth)."""
     out = {}
     with threadpool_limits(1):
         for instance, berry in berry_instances(frame, truth_depth=truth).items():
             try:
-                shape = describe(berry, instrument)
+                shape = describe_view(berry, instrument)
             except ValueError:
                 continue                              # degenerate after clean-up
             out[instance] = shape
@@ -86,9 +86,9 @@ def frame_shapes(frame, truth: bool = False, instrument: str = INSTRUMENTS[0]) -
 
 
 def measure(camera, positions: list[float], seed: int, truth: bool = False,
-            instrument: str = INSTRUMENTS[0]) -> dict:
+            instrument: str = COMPLETED) -> dict:
     """{(stop, instance): shape} of the ripe berries seen, the camera moved to each position by the
-    emulated platform of farm `seed`."""
+    emulated platform of farm `seed`, measured as `instrument` says (segmentation.shape_eval.INSTRUMENTS)."""
     out = {}
     platform = open_platform(f"emulated://grbl?link=memory&homing=0&seed={seed}&at={positions[0]}")
     with platform:
@@ -130,7 +130,7 @@ def main() -> None:
     parser.add_argument("--start", type=float, default=1.0)
     parser.add_argument("--step", type=float, default=0.4)
     parser.add_argument("--sun", type=float, default=0.3)
-    parser.add_argument("--instrument", choices=INSTRUMENTS, default=INSTRUMENTS[0],
+    parser.add_argument("--instrument", choices=INSTRUMENTS, default=COMPLETED,
                         help="how single views are measured (berrysense evaluate-shape --instrument)")
     parser.add_argument("--only", nargs="+", default=[], metavar="WORDS",
                         help="run the default and the variants whose names contain any of these words")

@@ -1,12 +1,14 @@
 """The shape evaluation end to end on the emulated farm: truth, a noisy sensor, a recording of it."""
+import csv
+
 import numpy as np
 import pytest
 
 from recordings import SessionWriter
-from segmentation.shape import BerryShape, OutlierFilter
-from segmentation.shape_eval import (PAPER, ShapeSource, SourceShapes, distance_bands, distance_rows, evaluate_shape,
-                                     format_report, format_table, paper_counterpart, parse_source, source_frames,
-                                     stop_positions, table_rows, write_report)
+from segmentation.shape import BerryShape, BerryView, OutlierFilter
+from segmentation.shape_eval import (PAPER, ShapeSource, SourceShapes, describe_view, distance_bands, distance_rows,
+                                     evaluate_shape, format_report, format_table, paper_counterpart, parse_source,
+                                     source_frames, stop_positions, table_rows, write_report)
 from sensors.cli import main
 
 CAMERA = "emulated://paper?row=4&depth=436x265"          # a short row, half the paper's resolution
@@ -65,7 +67,7 @@ def test_as_seen_the_instrument_measures_a_cap_that_noise_thickens(results):
     of noise grows it across the berry's depth, where the completed view keeps the smallest radius near
     the truth's."""
     seen = evaluate_shape(["truth:" + CAMERA, CAMERA + "&reflectance=0"], POSITIONS, seed=0, params=CLEAN,
-                             progress=False, instrument="as-seen")
+                          progress=False, instrument="as-seen")
     small = lambda r: np.mean([b.radii[0] for b in r.berries])    # noqa: E731
     (truth, noisy), (cap, noisy_cap) = results, seen
     assert [r.instrument for r in seen] == ["as-seen"] * 2 and truth.instrument == "completed"
@@ -77,6 +79,10 @@ def test_as_seen_the_instrument_measures_a_cap_that_noise_thickens(results):
     assert table_rows(seen)[0]["instrument"] == "as-seen"
     with pytest.raises(ValueError, match="completed, as-seen"):
         evaluate_shape(["truth"], POSITIONS, instrument="raw", progress=False)
+    with pytest.raises(ValueError, match="completed, as-seen"):
+        describe_view(BerryView(np.zeros((20, 3)), np.zeros((20, 3)), 0.0), "raw")
+    with pytest.raises(ValueError, match="complete scans"):       # fitted whole either way: no second reading
+        evaluate_shape(["truth"], POSITIONS, half=False, instrument="as-seen", progress=False)
 
 
 def _shapes(name, uri, berries):
@@ -192,6 +198,14 @@ def test_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert "--camera" in capsys.readouterr().err
     assert main(["evaluate-shape", "--camera", CAMERA, "--instrument", "raw", "--out", str(out)]) == 2
     assert "as-seen" in capsys.readouterr().err
+    assert main(["evaluate-shape", "--camera", CAMERA, "--instrument", "as-seen", "--full-scans",
+                 "--out", str(out)]) == 2
+    assert "complete scans" in capsys.readouterr().err
+    assert main(["evaluate-shape", "--camera", "truth:" + CAMERA, "--stops", "1", "--start", "2.0",
+                 "--min-points", "30", "--instrument", "as-seen", "--out", str(out), "--overwrite", "--quiet"]) == 0
+    assert "Instrument: as seen" in capsys.readouterr().out
+    with (out / "table.csv").open() as f:
+        assert [row["instrument"] for row in csv.DictReader(f)] == ["as-seen"]
 
 
 def test_command_takes_its_sources_from_a_run_config(tmp_path, capsys):
