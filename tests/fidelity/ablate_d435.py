@@ -25,7 +25,7 @@ from emulation.sgbm import SGBMParams
 from emulation.stereo import DAYLIGHT_VISIBLE_SHARE, StereoParams
 from emulation.world import World, shared_world
 from segmentation.shape import BerryShape, berry_instances
-from segmentation.shape_eval import COMPLETED, INSTRUMENTS, ShapeSource, SourceShapes, describe_view
+from segmentation.shape_eval import COMPLETED, INSTRUMENTS, ShapeSource, SourceShapes, check_instrument, describe_view
 from sensors.motion import frames_at
 from sensors.realsense_filters import FilterSettings
 from sensors.registry import open_platform
@@ -74,6 +74,7 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
 def frame_shapes(frame, truth: bool = False, instrument: str = COMPLETED) -> dict[int, BerryShape]:
     """{instance: shape} of the ripe berries of one frame, as `berrysense evaluate-shape --instrument`
     describes them (truth: of its noise-free truth depth)."""
+    check_instrument(instrument)                      # a bad name is an error, not a degenerate berry
     out = {}
     with threadpool_limits(1):
         for instance, berry in berry_instances(frame, truth_depth=truth).items():
