@@ -15,6 +15,8 @@ URI options (besides the common seed, at, row, sun, serial, name, drop, timeout_
   speckle=1|0      the projector laser's speckle in each imager (default) or incoherent dots
   ae=percentile|mean
                    auto exposure on the 98th percentile (default) or, as the D4 does, on the mean
+  surroundings=1|0 glossy surfaces mirror the daylit surroundings, each imager from its own place,
+                   or (0, the default) an even sky (emulation.surroundings)
   visible=SHARE    share of a white surface's daylight signal the imagers take in the visible band,
                    0 <= SHARE < 1 (default 0: the 850 nm band alone; DAYLIGHT_VISIBLE_SHARE in
                    emulation.stereo, 0.67, is an estimate)
@@ -42,10 +44,11 @@ from emulation.d4 import PRESETS, D4Matcher, D4Params
 from emulation.projector import dot_pattern
 from emulation.renderer import GBuffer
 from emulation.sgbm import SGBMMatcher, SGBMParams
-from emulation.stereo import (AE_RULES, PIXEL_PITCH, StereoParams, Texture, auto_exposure, depth_from_disparity, expose,
-                              laser_speckle, projector_irradiance, speckle_contrast, subsurface_scatter,
-                              surface_radiance, visible_reflectance)
+from emulation.stereo import (AE_RULES, PIXEL_PITCH, StereoParams, Texture, auto_exposure, daylight_radiance,
+                              depth_from_disparity, even_sky_radiance, expose, laser_speckle, projector_irradiance,
+                              speckle_contrast, subsurface_scatter, surface_radiance, visible_reflectance)
 from emulation.sun import SUN, check_sun, to_sun
+from emulation.surroundings import mirror_maps, render_surroundings
 from emulation.texture import TextureTable
 from emulation.world import World
 
@@ -134,8 +137,41 @@ class D435Camera(EmulatedCamera):
         """Closest depth (m) the 126-pixel disparity window can measure at this resolution: fx·B/126."""
         return self.depth_intrinsics.fx * self.params.baseline / self.matcher.params.max_disparity
 
-    def _radiance(self, gbuffer, pose: np.ndarray, projector_x: float, shadow: Optional[np.ndarray]) -> np.ndarray:
-        """Radiance seen by one imager from its G-buffer; projector_x: projector position along x (m)."""
+    def _mirror(self, pose: np.ndarray, *views: GBuffer) -> Optional[tuple[np.ndarray, np.ndarray]]:
+        """The surroundings the views' glossy surfaces mirror (emulation.surroundings), rendered around
+        the camera at `pose`: (maps, shininess) for surface_radiance; None with params.surroundings
+        off (an even sky), or without daylight or anything glossy in view."""
+        p = self.params
+        if not p.surroundings or self.sun <= 0:
+            return None
+        shininess = np.unique(np.concatenate([v.shininess[v.gloss > 0] for v in views]))
+        if shininess.size == 0:
+            return None
+        around = render_surroundings(
+            lambda k, face: self.world.render(k, face, color=False), pose,
+            lambda g, face: daylight_radiance(g.normals, self._daylight_reflectance(g), g.gloss, to_sun(face),
+                                              self.sun, p),
+            even_sky_radiance(self.sun, p))
+        return mirror_maps(around, shininess), shininess
+
+    def _visible(self, gbuffer: GBuffer) -> np.ndarray:
+        """(H, W) visible reflectance of the surfaces seen (emulation.stereo.visible_reflectance)."""
+        table = np.zeros(len(gbuffer.materials), np.float32)     # row 0: nothing hit
+        for i, m in enumerate(gbuffer.materials[1:], 1):
+            table[i] = visible_reflectance(m.linear_albedo())
+        return table[gbuffer.material]
+
+    def _daylight_reflectance(self, gbuffer: GBuffer) -> np.ndarray:
+        """(H, W) reflectance of daylight: nir, blended with the visible one by params.visible_share."""
+        share = self.params.visible_share
+        if share <= 0:
+            return gbuffer.nir
+        return ((1 - share) * gbuffer.nir + share * self._visible(gbuffer)).astype(np.float32)
+
+    def _radiance(self, gbuffer, pose: np.ndarray, projector_x: float, shadow: Optional[np.ndarray],
+                  mirror: Optional[tuple[np.ndarray, np.ndarray]] = None) -> np.ndarray:
+        """Radiance seen by one imager from its G-buffer; projector_x: projector position along x (m);
+        mirror: the surroundings its glossy surfaces mirror (see _mirror)."""
         p = self.params
         points = self._rays * gbuffer.depth[..., None]
         projector = np.array([projector_x, 0.0, 0.0], np.float32)
@@ -152,15 +188,10 @@ class D435Camera(EmulatedCamera):
                 sharp = subsurface_scatter(sharp, flesh, sigma_px, p.subsurface_fraction)
         else:
             sharp = smeared = np.zeros(gbuffer.depth.shape, np.float32)
-        visible = None
-        if p.visible_share > 0:
-            table = np.zeros(len(gbuffer.materials), np.float32)     # row 0: nothing hit
-            for i, m in enumerate(gbuffer.materials[1:], 1):
-                table[i] = visible_reflectance(m.linear_albedo())
-            visible = table[gbuffer.material]
+        visible = self._visible(gbuffer) if p.visible_share > 0 else None
         return surface_radiance(points, gbuffer.normals, gbuffer.nir, gbuffer.gloss, gbuffer.shininess,
                                 sharp, smeared, projector, to_sun(pose), self.sun, p,
-                                self._texture(gbuffer, points, pose), visible)
+                                self._texture(gbuffer, points, pose), visible, mirror)
 
     def speckle_rng(self, pose: np.ndarray) -> np.random.Generator:
         """The speckle generator of an imager at `pose` (4x4 camera-to-world): a camera that stays where
@@ -196,9 +227,10 @@ class D435Camera(EmulatedCamera):
         if self.color_intrinsics is not None:
             color = self.world.render(self.color_intrinsics, offset_pose(left_pose, COLOR_OFFSET),
                                       color=True, geometry=False).color
+        mirror = self._mirror(left_pose, left, right)     # one map for both: they share an orientation
         t1 = time.perf_counter()
-        radiance_left = self._radiance(left, left_pose, p.projector_offset, shadow)
-        radiance_right = self._radiance(right, right_pose, p.projector_offset - p.baseline, shadow)
+        radiance_left = self._radiance(left, left_pose, p.projector_offset, shadow, mirror)
+        radiance_right = self._radiance(right, right_pose, p.projector_offset - p.baseline, shadow, mirror)
         # Both imagers share one exposure, set by the left image (the D435 synchronises them).
         gain = auto_exposure(radiance_left, p)
         rng = self.noise_rng(number)
@@ -269,6 +301,7 @@ def open_camera(uri: DeviceURI) -> D435Camera:
         color_size = (cw, ch)
     emitter = uri.take("emitter", bool, True)
     speckle = uri.take("speckle", bool, True)
+    surroundings = uri.take("surroundings", bool, False)
     ae_rule = uri.take("ae", str, "percentile", choices=AE_RULES)
     visible_share = uri.take("visible", float, 0.0, low=0.0)
     if visible_share >= 1.0:
@@ -279,7 +312,7 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     if matcher == "sgbm" and "preset" in uri.options:
         raise ValueError(f"{uri.uri}: preset= sets the D4-style matcher; leave it out with matcher=sgbm")
     matching = PRESETS[preset] if matcher == "d4" else SGBMParams()
-    params = StereoParams(speckle=speckle, ae_rule=ae_rule, visible_share=visible_share)
+    params = StereoParams(speckle=speckle, ae_rule=ae_rule, visible_share=visible_share, surroundings=surroundings)
     return D435Camera(world_for(options), serial=options.serial, faults=options.faults, seed=options.seed,
                       name=options.name, depth_size=(w, h), color_size=color_size, fps=fps or 30.0,
                       sun=options.sun, emitter=emitter, params=params, matching=matching,

@@ -92,6 +92,11 @@ class StereoParams:
     # 0 (the default): the 850 nm band alone. The imagers' spectral response is not published;
     # DAYLIGHT_VISIBLE_SHARE is an estimate.
     visible_share: float = 0.0
+    # True: glossy surfaces mirror the daylit surroundings (emulation.surroundings: the open sky, the
+    # aisle's white floor, the table, the leaves), each imager from its own view direction. False (the
+    # default): they mirror an even sky, alike from every facing. Off by default: six more views a
+    # frame (about 0.15 s here), and its effect hangs on the gloss share and lobe, not measured.
+    surroundings: bool = False
 
     def __post_init__(self) -> None:
         if self.baseline <= 0:
@@ -283,14 +288,18 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
                      shininess: np.ndarray, projector_sharp: np.ndarray, projector_smeared: np.ndarray,
                      projector_position: np.ndarray, to_sun: np.ndarray, sun: float,
                      params: StereoParams, texture: Optional[np.ndarray] = None,
-                     visible: Optional[np.ndarray] = None) -> np.ndarray:
+                     visible: Optional[np.ndarray] = None,
+                     mirror: Optional[tuple[np.ndarray, np.ndarray]] = None) -> np.ndarray:
     """Radiance (H, W) float32 each pixel's imager receives, in the module's relative units.
 
     Diffuse: nir·(1 − gloss)·texture/π times (projector dots + sun + sky; sun against sky as
     params.sky_fraction says, by default as the day's brightness gives it). Specular (normalised
     Blinn-Phong, gloss fraction, shininess exponent) of the projector's light and of the sun: the
     highlight sits at a different place on the surface for each imager; and the gloss fraction of the
-    even sky's light, mirrored back alike from every facing (wet fruit shines all over on a dull day).
+    daylight the surface mirrors from the direction the imager sees mirrored there: `mirror` = (maps
+    (M, 6, S, S), shininess (M,)), the surroundings blurred by each exponent's lobe
+    (emulation.surroundings.mirror_maps, in the imager's orientation), or without them an even sky,
+    mirrored back alike from every facing (wet fruit shines all over on a dull day).
     In the projector's highlight the dots are smeared (the smeared pattern, a few dot spacings wide): a
     modelling choice standing for what a point-source BRDF leaves out, the wet cuticle's micro-structure
     and the light scattered under a berry's skin, which spread each dot's light, so highlights are
@@ -302,7 +311,7 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
     alike, are as before.
     """
     shape = points.shape[:2]
-    sky = diffuse_share(sun) if params.sky_fraction is None else params.sky_fraction
+    sky = sky_share(sun, params)
     factor = np.ones(shape, np.float32) if texture is None else np.ascontiguousarray(texture, np.float32)
     share = params.visible_share
     if share > 0:
@@ -318,26 +327,54 @@ def surface_radiance(points: np.ndarray, normals: np.ndarray, nir: np.ndarray, g
         nir = daylit
     out = np.empty(shape, np.float32)
     f32 = np.float32
+    if mirror is None:      # no maps: the even sky
+        maps, exponents = np.zeros((0, 6, 2, 2), np.float32), np.zeros(0, np.float32)
+    else:
+        maps, exponents = (np.ascontiguousarray(a, np.float32) for a in mirror)
     _radiance(*(np.ascontiguousarray(a, np.float32) for a in (points, normals, nir, gloss, shininess, projector_sharp,
                                                              projector_smeared, projector_position, to_sun)),
-              factor, f32(sun * params.sun_irradiance), f32(sky), f32(sun * params.sky_radiance),
+              factor, f32(sun * params.sun_irradiance), f32(sky), f32(sun * params.sky_radiance), maps, exponents,
               numba.get_num_threads(), out)
     return out
 
 
+def sky_share(sun: float, params: StereoParams) -> float:
+    """Share of the daylight from the whole sky: params.sky_fraction, or the day's (diffuse_share)."""
+    return diffuse_share(sun) if params.sky_fraction is None else params.sky_fraction
+
+
+def even_sky_radiance(sun: float, params: StereoParams) -> float:
+    """Radiance of the even sky that lights every surface (its share of the daylight, over π)."""
+    return sun * params.sun_irradiance * sky_share(sun, params) / np.pi
+
+
+def daylight_radiance(normals: np.ndarray, reflectance: np.ndarray, gloss: np.ndarray, to_sun: np.ndarray,
+                      sun: float, params: StereoParams) -> np.ndarray:
+    """Radiance (...) float32 of surfaces under daylight alone, as surface_radiance forms it without the
+    projector, the natural texture and the sun's glint: the diffuse reflection of sun and sky (with
+    the daylight `reflectance`, nir or its visible-band blend) and the gloss's even sky. normals
+    (..., 3) and to_sun (3,) in one frame. What the surroundings' maps hold."""
+    sun_e = sun * params.sun_irradiance
+    sky = sky_share(sun, params)
+    cos_sun = np.maximum(np.asarray(normals, np.float32) @ np.asarray(to_sun, np.float32), 0.0)
+    g = np.asarray(gloss, np.float32)
+    diffuse = np.asarray(reflectance, np.float32) * (1 - g) * sun_e * ((1 - sky) * cos_sun + sky) / np.pi
+    return (diffuse + g * even_sky_radiance(sun, params)).astype(np.float32)
+
+
 @numba.njit(parallel=True, cache=True)
 def _radiance(points, normals, nir, gloss, shininess, sharp, smeared, projector, to_sun, texture, sun_e, sky,
-              distance, threads, out):
+              distance, maps, exponents, threads, out):
     h = points.shape[0]
     band = (h + threads - 1) // threads
     for t in numba.prange(threads):
         _radiance_rows(t * band, min(h, (t + 1) * band), points, normals, nir, gloss, shininess, sharp, smeared,
-                       projector, to_sun, texture, sun_e, sky, distance, out)
+                       projector, to_sun, texture, sun_e, sky, distance, maps, exponents, out)
 
 
 @numba.njit(cache=True, fastmath=True)
 def _radiance_rows(first, stop, points, normals, nir, gloss, shininess, sharp, smeared, projector, to_sun,
-                   texture, sun_e, sky, distance, out):
+                   texture, sun_e, sky, distance, maps, exponents, out):
     """Rows first..stop−1 of surface_radiance, pixel by pixel (its docstring has the model)."""
     one, tiny = np.float32(1), np.float32(1e-12)
     for y in range(first, stop):
@@ -362,10 +399,53 @@ def _radiance_rows(first, stop, points, normals, nir, gloss, shininess, sharp, s
                 if sun_e > 0 and cos_sun > 0:
                     glint = _lobe(nx, ny, nz, to_sun[0] + vx, to_sun[1] + vy, to_sun[2] + vz, n)
                     spec += glint * sun_e * (one - sky)
-                # The gloss mirrors the sky too: an even sky of radiance sky_e/π gives back g of it.
-                radiance += g * ((n + np.float32(8)) * np.float32(1 / (8 * np.pi)) * spec
-                                 + sun_e * sky * np.float32(1 / np.pi))
+                # The gloss mirrors the daylight from the mirror direction r = 2(n·v)n − v too, through
+                # the map of the nearest exponent; without maps an even sky of radiance sky_e/π.
+                around = sun_e * sky * np.float32(1 / np.pi)
+                if exponents.shape[0] > 0:
+                    e = 0
+                    for i in range(1, exponents.shape[0]):
+                        if abs(exponents[i] - n) < abs(exponents[e] - n):
+                            e = i
+                    twice = np.float32(2) * (nx * vx + ny * vy + nz * vz)
+                    around = mirrored(maps, e, twice * nx - vx, twice * ny - vy, twice * nz - vz)
+                radiance += g * ((n + np.float32(8)) * np.float32(1 / (8 * np.pi)) * spec + around)
             out[y, x] = radiance
+
+
+@numba.njit(inline="always", fastmath=True)
+def mirrored(maps, index, rx, ry, rz):
+    """Radiance maps[index] (M, 6, S, S) (emulation.surroundings.mirror_maps) mirrors towards direction
+    (rx, ry, rz) (camera frame, any length): the face its largest component points into (per
+    emulation.surroundings.FACES), sampled bilinearly (clamped at the face's edge; the maps are smooth
+    across edges, being blurred on the sphere). Here beside the kernel that inlines it, so that
+    numba's cache of that kernel follows its changes."""
+    ax, ay, az = abs(rx), abs(ry), abs(rz)
+    # (face, the face's right and down coordinates over its forward one), per FACES
+    if ax >= ay and ax >= az:
+        if rx > 0:
+            face, a, b, f = 0, -rz, ry, ax
+        else:
+            face, a, b, f = 1, rz, ry, ax
+    elif ay >= az:
+        if ry < 0:
+            face, a, b, f = 2, rx, rz, ay
+        else:
+            face, a, b, f = 3, rx, -rz, ay
+    else:
+        if rz > 0:
+            face, a, b, f = 4, rx, ry, az
+        else:
+            face, a, b, f = 5, -rx, ry, az
+    size = maps.shape[2]
+    half = np.float32(size / 2)
+    u = min(max(a / f * half + half - np.float32(0.5), np.float32(0)), np.float32(size - 1))
+    v = min(max(b / f * half + half - np.float32(0.5), np.float32(0)), np.float32(size - 1))
+    i, j = min(int(u), size - 2), min(int(v), size - 2)
+    fu, fv = u - np.float32(i), v - np.float32(j)
+    m = maps[index, face]
+    return ((np.float32(1) - fv) * ((np.float32(1) - fu) * m[j, i] + fu * m[j, i + 1])
+            + fv * ((np.float32(1) - fu) * m[j + 1, i] + fu * m[j + 1, i + 1]))
 
 
 @numba.njit(inline="always", fastmath=True)

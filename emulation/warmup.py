@@ -14,7 +14,7 @@ import time
 
 from sensors import open_camera
 
-CAMERAS = ("emulated://d435?depth=424x240&color=off",)
+CAMERAS = ("emulated://d435?depth=424x240&color=off&surroundings=1",)   # with the mirror maps, every kernel
 
 
 def main() -> None:

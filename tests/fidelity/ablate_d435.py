@@ -58,6 +58,7 @@ def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435
         "every uncertain choice towards flat (the mean rule, arms to 17 px, 8 mm under the skin)":
             d435(matching=D4Params(max_arm=17), params=StereoParams(ae_rule="mean", subsurface_length=0.008)),
         "no laser speckle (incoherent dots)": d435(params=StereoParams(speckle=False)),
+        "glossy surfaces mirror the daylit surroundings, not an even sky": d435(params=StereoParams(surroundings=True)),
         "the dots' blur spot twice as wide (4.4 mrad, not 2.2)": d435(params=StereoParams(spot_sigma_rad=0.0044)),
         "daylight seen in the visible band too (no infrared-cut filter; 0.67 of its signal)":
             d435(params=StereoParams(visible_share=DAYLIGHT_VISIBLE_SHARE)),
