@@ -15,7 +15,7 @@ URI options (besides the common seed, at, row, sun, serial, name, drop, timeout_
   speckle=1|0      the projector laser's speckle in each imager (default) or incoherent dots
   ae=percentile|mean
                    auto exposure on the 98th percentile (default) or, as the D4 does, on the mean
-  surroundings=1|0 glossy surfaces mirror the daylit surroundings, each imager from its own place,
+  surroundings=1|0 glossy surfaces mirror the daylit surroundings, each imager from its own view,
                    or (0, the default) an even sky (emulation.surroundings)
   visible=SHARE    share of a white surface's daylight signal the imagers take in the visible band,
                    0 <= SHARE < 1 (default 0: the 850 nm band alone; DAYLIGHT_VISIBLE_SHARE in
