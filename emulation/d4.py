@@ -336,22 +336,37 @@ def _costs(left, mirrored, census, mirrored_census, per_bit, per_dn, radius, wes
 @numba.njit(cache=True, fastmath=True)
 def _cost_band(first, stop, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east, north,
                south, out):
-    """Rows first..stop−1 of _costs: each row's costs averaged along the row over the west and east
-    arms (_cost_row), then down each column over the north and south arms (Zhang et al.'s orthogonal
-    integral images, in their horizontal-then-vertical order), from running sums down the columns:
-    ring[(r − base + 1) % size] holds Σ of the row means of rows base..r, for the 2·reach + 2 rows
-    the longest north and south arms span. The row means run `reach` rows ahead of the output (a
-    band computes those of the `reach` rows on either side of it too), so that none of them goes
-    through memory."""
+    """Rows first..stop−1 of _costs (see _cost_rows), its running sums down the columns in uint16 where
+    that is exact: a column's sum over a support, at most 2·reach + 1 row means of at most COST_MAX,
+    stays below 2^16 (arms up to 15 px), so the difference of two wrapped sums is the sum, from half
+    the memory; in int32 for longer arms."""
+    reach = max(north.max(), south.max())
+    if (2 * reach + 1) * COST_MAX < 2 ** 16:
+        _cost_rows(first, stop, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east,
+                   north, south, reach, np.uint16, np.int32(0xFFFF), out)
+    else:
+        _cost_rows(first, stop, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east,
+                   north, south, reach, np.int32, np.int32(-1), out)
+
+
+@numba.njit(cache=True, fastmath=True)
+def _cost_rows(first, stop, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east, north,
+               south, reach, sum_type, wrap, out):
+    """Each row's costs averaged along the row over the west and east arms (_cost_row), then down each
+    column over the north and south arms (Zhang et al.'s orthogonal integral images, in their
+    horizontal-then-vertical order), from running sums down the columns, of `sum_type` (wrap: the mask
+    that takes the difference of two of them back to that width): ring[(r − base + 1) % size] holds Σ
+    of the row means of rows base..r, for the size = 2·reach + 2 rows the longest north and south arms
+    span. The row means run `reach` rows ahead of the output (a band computes those of the `reach`
+    rows on either side of it too), so that none of them goes through memory. The ring is allocated
+    here, not passed in: the compiler then knows it overlaps no other array, and vectorises."""
     h, w = left.shape
     n = out.shape[2]
-    reach = max(north.max(), south.max())
+    size = 2 * reach + 2
+    ring = np.empty((size, w, n), sum_type)
     columns = np.empty((w, n), np.int16)                 # the SAD window's column sums (see _cost_row)
     window = np.zeros(n, np.int16)
     prefix = np.zeros((w + 1, n), np.int32)
-    across = np.empty((w, n), np.int16)
-    size = 2 * reach + 2
-    ring = np.empty((size, w, n), np.int32)
     ring[0] = 0                                          # the empty sum, before row base
     base = max(first - reach, 0)
     done = base - 1                                      # the last row summed
@@ -359,25 +374,23 @@ def _cost_band(first, stop, left, mirrored, census, mirrored_census, per_bit, pe
         while done < min(y + reach, h - 1):
             done += 1
             _cost_row(done, done == base, left, mirrored, census, mirrored_census, per_bit, per_dn, radius,
-                      west[done], east[done], columns, window, prefix, across)
-            previous, current = ring[(done - base) % size], ring[(done - base + 1) % size]
-            for x in range(w):
-                p, c, r = previous[x], current[x], across[x]
-                for d in range(n):
-                    c[d] = np.int32(p[d] + r[d])
+                      west[done], east[done], columns, window, prefix, ring[(done - base) % size],
+                      ring[(done - base + 1) % size])
         for x in range(w):
             a, b = y - north[y, x], y + south[y, x]
             upper, lower = ring[(a - base) % size, x], ring[(b - base + 1) % size, x]
             scale = np.int32((32768 + (b - a + 1) // 2) // (b - a + 1))
             mean = out[y, x]
             for d in range(n):
-                mean[d] = np.int16(np.int32(np.int32(lower[d] - upper[d]) * scale + 16384) >> 15)
+                total = np.int32(np.int32(lower[d]) - np.int32(upper[d])) & wrap
+                mean[d] = np.int16(np.int32(total * scale + 16384) >> 15)
 
 
 @numba.njit(inline="always", fastmath=True)
 def _cost_row(y, fresh, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east, columns,
-              window, prefix, out):
-    """Row y's costs averaged along the row over each pixel's west and east arms, into out (W, D) int16.
+              window, prefix, above, out):
+    """Row y's costs averaged along the row over each pixel's west and east arms, added to the running
+    sums `above` (W, D) of the rows before it, into out (W, D), both of _cost_rows' ring.
     mirrored, mirrored_census: the right image and its census reversed along x (see _add_row).
     columns (W, D) carries the window's column sums of absolute differences from row y − 1: the row
     that enters the window is added and the one that leaves it taken off (fresh: summed from zero)."""
@@ -411,20 +424,22 @@ def _cost_row(y, fresh, left, mirrored, census, mirrored_census, per_bit, per_dn
             bits = np.float32(np.int32(_popcount(a0 ^ r0[d]) + _popcount(a1 ^ r1[d]) + _popcount(a2 ^ r2[d])))
             cost = np.int32(_rho(bits * per_bit) + _rho(np.float32(window[d]) * per_dn) + np.float32(0.5))
             after[d] = before[d] + cost
-    _mean_along(prefix, west, east, out)
+    _mean_along(prefix, west, east, above, out)
 
 
 @numba.njit(inline="always")
-def _mean_along(prefix, west, east, out):
-    """out[x] = the mean of the costs from x − west[x] to x + east[x], from their prefix sums along the
-    row, as (sum·⌊2^15/count⌉) >> 15 in integers (which the compiler vectorises)."""
+def _mean_along(prefix, west, east, above, out):
+    """out[x] = above[x] + the mean of the costs from x − west[x] to x + east[x], from their prefix sums
+    along the row, the mean as (sum·⌊2^15/count⌉) >> 15 in integers (which the compiler vectorises),
+    the sum in out's integer type (uint16 wraps: see _cost_band)."""
     w, n = out.shape
     for x in range(w):
         a, b = x - west[x], x + east[x] + 1
         scale = np.int32((32768 + (b - a) // 2) // (b - a))
-        low, high, mean = prefix[a], prefix[b], out[x]
+        low, high, before, total = prefix[a], prefix[b], above[x], out[x]
         for d in range(n):
-            mean[d] = np.int16(np.int32(np.int32(high[d] - low[d]) * scale + 16384) >> 15)
+            mean = np.int16(np.int32(np.int32(high[d] - low[d]) * scale + 16384) >> 15)
+            total[d] = before[d] + mean
 
 
 @numba.njit(inline="always")
@@ -456,24 +471,30 @@ def _arms_band(first, stop, image, threshold, west, east, north, south, we, ns, 
     pixel's growth stopping at the first step that leaves the image or, past its minimum, the centre's
     intensity (10-bit DN); then opposite arms are widened to their minimum sum."""
     h, w = image.shape
-    alive = np.empty(w, np.bool_)
+    alive = np.empty(w, np.int32)                     # 0 or 1: integers, which the compiler vectorises
     for y in range(first, stop):
         centre = image[y]
         for arm, dx, dy, minimum in ((0, -1, 0, west), (1, 1, 0, east), (2, 0, -1, north), (3, 0, 1, south)):
             length = out[arm, y]
             length[:] = 0
-            alive[:] = True
+            alive[:] = 1
             for k in range(1, longest + 1):
                 yy = y + dy * k
                 if yy < 0 or yy >= h:
                     break
                 row = image[yy]
-                for x in range(w):
-                    xx = x + dx * k
-                    inside = 0 <= xx < w
-                    near = abs(np.int32(row[min(max(xx, 0), w - 1)]) - np.int32(centre[x])) * 4 <= threshold
-                    alive[x] = alive[x] and inside and (k <= minimum or near)
-                    length[x] += alive[x]
+                # the pixels lo..hi−1 whose step k stays on the image; the others stop
+                lo, hi = (min(k, w), w) if dx < 0 else (0, max(w - k, 0)) if dx > 0 else (0, w)
+                grow = np.int32(k <= minimum)
+                other, mine = row[lo + dx * k:hi + dx * k], centre[lo:hi]
+                live, grown = alive[lo:hi], length[lo:hi]
+                for i in range(hi - lo):
+                    near = np.int32(abs(np.int32(other[i]) - np.int32(mine[i])) * 4 <= threshold)
+                    a = live[i] & (grow | near)
+                    live[i] = a
+                    grown[i] += a
+                alive[:lo] = 0
+                alive[hi:] = 0
         for x in range(w):
             out[0, y, x], out[1, y, x] = _widen(out[0, y, x], out[1, y, x], we, x, w - 1 - x, longest)
             out[2, y, x], out[3, y, x] = _widen(out[2, y, x], out[3, y, x], ns, y, h - 1 - y, longest)
@@ -628,10 +649,12 @@ def _select_row(row, max_disparity, second_peak, neighbour, lr_agree, equiangula
             k[d] = np.int16(d) if better else k[d]
     for x in range(w):
         curve = row[x]
-        best = _minimum(curve, 0, n)
-        k = 0
-        while curve[k] != best:
-            k += 1
+        # the least cost and its first disparity in one pass, as the least of cost·2^16 + d
+        key = np.int32(2 ** 31 - 1)
+        for d in range(n):
+            c = np.int32(np.int32(curve[d]) << 16) | np.int32(d)
+            key = c if c < key else key
+        best, k = np.int16(key >> 16), key & 0xFFFF
         if k == 0 or k >= n - 1 or k > max_disparity:
             continue
         if max(curve[k - 1], curve[k + 1]) - best < neighbour:     # a flat-bottomed curve
@@ -658,8 +681,9 @@ def _select_row(row, max_disparity, second_peak, neighbour, lr_agree, equiangula
 @numba.njit(inline="always")
 def _minimum(curve, start, stop):
     best = np.int16(ABOVE_ALL)
-    for d in range(start, stop):
-        c = curve[d]
+    part = curve[start:stop]                 # indices from 0, which the compiler vectorises
+    for d in range(part.shape[0]):
+        c = part[d]
         best = c if c < best else best
     return best
 
