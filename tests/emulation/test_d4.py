@@ -201,6 +201,53 @@ def test_scanline_optimisation_sums_the_four_paths_as_stated(height):
     np.testing.assert_array_equal(sums, scanline_reference(costs, left, p))
 
 
+def support_reference(raw: np.ndarray, arms: tuple[np.ndarray, ...]) -> np.ndarray:
+    """The costs (H, W, D) averaged over each pixel's cross-shaped support as the module docstring
+    states it, in int64: the mean along the row over the west and east arms, then the mean of those
+    down the column over the north and south arms, each as (sum·⌊2^15/count⌉ + 2^14) >> 15."""
+    west, east, north, south = arms
+    h, w, _ = raw.shape
+
+    def mean(values: np.ndarray) -> np.ndarray:
+        count = len(values)
+        return (values.sum(0) * ((32768 + count // 2) // count) + 16384) >> 15
+
+    across = np.stack([np.stack([mean(raw[y, x - west[y, x]:x + east[y, x] + 1].astype(np.int64)) for x in range(w)])
+                       for y in range(h)])
+    return np.stack([np.stack([mean(across[y - north[y, x]:y + south[y, x] + 1, x]) for x in range(w)])
+                     for y in range(h)])
+
+
+@pytest.mark.parametrize("longest, lambdas", [(8, (26.0, 800.0)), (17, (1.0, 1.0))])
+def test_the_support_averages_the_costs_as_stated(longest, lambdas):
+    # The running sums down the columns wrap in 16 bits for arms up to 15 px (their differences over a
+    # support stay below 2^16) and are 32-bit beyond: both must give the plain means, on noise, whose
+    # costs wrap the sums many times over a band. With 17-px arms, steep scales put the costs so near
+    # COST_MAX that a 35-row support's sum would not fit in 16 bits.
+    rng = np.random.default_rng(longest)
+    h, w, n = 64, 40, 16
+    left = rng.integers(0, 256, (h, w)).astype(np.uint8)
+    right = np.zeros((h, w + n), np.uint8)
+    right[:, n:] = rng.integers(0, 256, (h, w))
+    census = d4.census_transform(left, 4)
+    mirrored_census = np.ascontiguousarray(d4.census_transform(right, 4)[:, :, ::-1])
+    mirrored = np.ascontiguousarray(right[:, ::-1])
+    y, x = np.mgrid[0:h, 0:w]
+    rooms = (x, w - 1 - x, y, h - 1 - y)
+    arms = tuple(np.minimum(rng.integers(0, longest + 1, (h, w)), room).astype(np.int32) for room in rooms)
+    arms[2][h // 2, w // 2] = arms[3][h // 2, w // 2] = min(longest, h // 2 - 1)     # the longest reach
+    scale = (np.float32(1 / lambdas[0]), np.float32(1 / lambdas[1]), 4)
+
+    def costs(support):
+        out = np.zeros((h, w, n), np.int16)
+        d4._costs(left, mirrored, census, mirrored_census, *scale, *support, out, numba.get_num_threads())
+        return out
+
+    raw = costs((np.zeros((h, w), np.int32),) * 4)            # no arms: each pixel's own cost
+    assert raw.mean() > (0.6 * d4.COST_MAX if longest <= 15 else 2 ** 16 / (2 * longest + 1))
+    np.testing.assert_array_equal(costs(arms), support_reference(raw, arms))
+
+
 def test_the_disparities_do_not_depend_on_the_number_of_threads():
     # The cost stage and the selection split the rows into one band per thread; a band works out
     # the support of the rows around it itself, so the bands' seams must not show.
