@@ -336,12 +336,13 @@ def _costs(left, mirrored, census, mirrored_census, per_bit, per_dn, radius, wes
 @numba.njit(cache=True, fastmath=True)
 def _cost_band(first, stop, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east, north,
                south, out):
-    """Rows first..stop−1 of _costs (see _cost_rows), its running sums down the columns in uint16 where
-    that is exact: a column's sum over a support, at most 2·reach + 1 row means of at most COST_MAX,
-    stays below 2^16 (arms up to 15 px), so the difference of two wrapped sums is the sum, from half
+    """Rows first..stop−1 of _costs (see _cost_rows), with the running sums down the columns in uint16
+    where that is exact: a column's sum over a support, at most 2·reach + 1 row means of at most
+    COST_MAX + 2 (the rounding of ⌊2^15/count⌉ over a row's support of up to 65 px adds up to 2),
+    stays below 2^16 for arms up to 15 px, so the difference of two wrapped sums is the sum, from half
     the memory; in int32 for longer arms."""
     reach = max(north.max(), south.max())
-    if (2 * reach + 1) * COST_MAX < 2 ** 16:
+    if (2 * reach + 1) * (COST_MAX + 2) < 2 ** 16:
         _cost_rows(first, stop, left, mirrored, census, mirrored_census, per_bit, per_dn, radius, west, east,
                    north, south, reach, np.uint16, np.int32(0xFFFF), out)
     else:
@@ -359,7 +360,8 @@ def _cost_rows(first, stop, left, mirrored, census, mirrored_census, per_bit, pe
     of the row means of rows base..r, for the size = 2·reach + 2 rows the longest north and south arms
     span. The row means run `reach` rows ahead of the output (a band computes those of the `reach`
     rows on either side of it too), so that none of them goes through memory. The ring is allocated
-    here, not passed in: the compiler then knows it overlaps no other array, and vectorises."""
+    here, where its type is known, not passed in: the compiler then knows it overlaps no other array,
+    and vectorises."""
     h, w = left.shape
     n = out.shape[2]
     size = 2 * reach + 2
@@ -483,8 +485,11 @@ def _arms_band(first, stop, image, threshold, west, east, north, south, we, ns, 
                 if yy < 0 or yy >= h:
                     break
                 row = image[yy]
-                # the pixels lo..hi−1 whose step k stays on the image; the others stop
-                lo, hi = (min(k, w), w) if dx < 0 else (0, max(w - k, 0)) if dx > 0 else (0, w)
+                lo, hi = 0, w                  # the pixels whose step k stays on the image; the others stop
+                if dx < 0:
+                    lo = min(k, w)
+                elif dx > 0:
+                    hi = max(w - k, 0)
                 grow = np.int32(k <= minimum)
                 other, mine = row[lo + dx * k:hi + dx * k], centre[lo:hi]
                 live, grown = alive[lo:hi], length[lo:hi]

@@ -201,29 +201,37 @@ def test_scanline_optimisation_sums_the_four_paths_as_stated(height):
     np.testing.assert_array_equal(sums, scanline_reference(costs, left, p))
 
 
+def support_mean(values: np.ndarray) -> np.ndarray:
+    """The mean over the first axis as the matcher forms it (d4._mean_along, d4._cost_rows), in int64:
+    (sum·⌊2^15/count⌉ + 2^14) >> 15."""
+    count = len(values)
+    return (values.astype(np.int64).sum(0) * ((32768 + count // 2) // count) + 16384) >> 15
+
+
+def row_means(raw: np.ndarray, west: np.ndarray, east: np.ndarray) -> np.ndarray:
+    """The costs (H, W, D) averaged along the row over each pixel's west and east arms."""
+    h, w, _ = raw.shape
+    return np.stack([np.stack([support_mean(raw[y, x - west[y, x]:x + east[y, x] + 1]) for x in range(w)])
+                     for y in range(h)])
+
+
 def support_reference(raw: np.ndarray, arms: tuple[np.ndarray, ...]) -> np.ndarray:
     """The costs (H, W, D) averaged over each pixel's cross-shaped support as the module docstring
-    states it, in int64: the mean along the row over the west and east arms, then the mean of those
-    down the column over the north and south arms, each as (sum·⌊2^15/count⌉ + 2^14) >> 15."""
+    states it: the mean along the row over the west and east arms, then the mean of those down the
+    column over the north and south arms."""
     west, east, north, south = arms
     h, w, _ = raw.shape
-
-    def mean(values: np.ndarray) -> np.ndarray:
-        count = len(values)
-        return (values.sum(0) * ((32768 + count // 2) // count) + 16384) >> 15
-
-    across = np.stack([np.stack([mean(raw[y, x - west[y, x]:x + east[y, x] + 1].astype(np.int64)) for x in range(w)])
-                       for y in range(h)])
-    return np.stack([np.stack([mean(across[y - north[y, x]:y + south[y, x] + 1, x]) for x in range(w)])
+    across = row_means(raw, west, east)
+    return np.stack([np.stack([support_mean(across[y - north[y, x]:y + south[y, x] + 1, x]) for x in range(w)])
                      for y in range(h)])
 
 
 @pytest.mark.parametrize("longest, lambdas", [(8, (26.0, 800.0)), (17, (1.0, 1.0))])
 def test_the_support_averages_the_costs_as_stated(longest, lambdas):
     # The running sums down the columns wrap in 16 bits for arms up to 15 px (their differences over a
-    # support stay below 2^16) and are 32-bit beyond: both must give the plain means, on noise, whose
-    # costs wrap the sums many times over a band. With 17-px arms, steep scales put the costs so near
-    # COST_MAX that a 35-row support's sum would not fit in 16 bits.
+    # support stay below 2^16) and are 32-bit beyond: both must give the plain means, on noise whose
+    # costs make the sums wrap within the image's one band (one thread). With 17-px arms, steep scales
+    # put the costs so near COST_MAX that a 35-row support's sum would not fit in 16 bits.
     rng = np.random.default_rng(longest)
     h, w, n = 64, 40, 16
     left = rng.integers(0, 256, (h, w)).astype(np.uint8)
@@ -235,16 +243,20 @@ def test_the_support_averages_the_costs_as_stated(longest, lambdas):
     y, x = np.mgrid[0:h, 0:w]
     rooms = (x, w - 1 - x, y, h - 1 - y)
     arms = tuple(np.minimum(rng.integers(0, longest + 1, (h, w)), room).astype(np.int32) for room in rooms)
-    arms[2][h // 2, w // 2] = arms[3][h // 2, w // 2] = min(longest, h // 2 - 1)     # the longest reach
+    reach = min(longest, h // 2 - 1)
+    arms[2][h // 2, w // 2] = arms[3][h // 2, w // 2] = reach              # the longest support down a column
     scale = (np.float32(1 / lambdas[0]), np.float32(1 / lambdas[1]), 4)
 
     def costs(support):
         out = np.zeros((h, w, n), np.int16)
-        d4._costs(left, mirrored, census, mirrored_census, *scale, *support, out, numba.get_num_threads())
+        d4._costs(left, mirrored, census, mirrored_census, *scale, *support, out, 1)
         return out
 
     raw = costs((np.zeros((h, w), np.int32),) * 4)            # no arms: each pixel's own cost
-    assert raw.mean() > (0.6 * d4.COST_MAX if longest <= 15 else 2 ** 16 / (2 * longest + 1))
+    assert raw.astype(np.int64).sum(0).min() >= 2 ** 16                # every column's running sums wrap
+    if longest > 15:                                                    # ... and so would that support's
+        column = row_means(raw, *arms[:2])[h // 2 - reach:h // 2 + reach + 1, w // 2]
+        assert column.sum(0).min() >= 2 ** 16
     np.testing.assert_array_equal(costs(arms), support_reference(raw, arms))
 
 
