@@ -7,7 +7,8 @@
 - `roundness`: R = 1 − Σ |Δk| / (n·(abc)^(1/3)) against that ellipsoid grown by the margin (Cruz-Matías
   et al.), Δk the distance from each point to the ellipsoid surface along the ray from its centre; 1 is a
   perfect ellipsoid, lower is sharper, more irregular or noisier.
-- `ellipsoid_radii`: the ellipsoid's radii normalised to unit length, for comparing berry proportions.
+- `ellipsoid_radii`: the ellipsoid's radii normalised to unit length, for comparing berry proportions;
+  `radius_along`: its radius along a direction (the view: the berry's half-depth).
 - `sh_spectrum`: power per degree of the spherical-harmonics expansion of the berry's radius function.
 - `normal_change_rate`: N = min(e)/Σe of the local covariance eigenvalues, per point of an organised cloud.
 - `berry_instances`: per-berry single views of a frame, chosen and cleaned up automatically
@@ -386,6 +387,18 @@ def _roundness(seen: np.ndarray, e: Ellipsoid, margin: float, reading: str = MAR
 def _unit_radii(radii: np.ndarray) -> np.ndarray:
     radii = np.sort(radii)
     return radii / np.linalg.norm(radii)
+
+
+def radius_along(e: Ellipsoid, direction: np.ndarray) -> float:
+    """The ellipsoid's radius (m) along `direction` (3,, any length): from its centre to its surface.
+    Seen along the view, it is the berry's half-depth, which a sensor's errors along its rays shorten
+    or lengthen whichever of the radii it is."""
+    d = np.asarray(direction, np.float64)
+    norm = np.linalg.norm(d)
+    if not np.isfinite(norm) or norm == 0:
+        raise ValueError("direction must be a non-zero vector")
+    local = e.rotation.T @ (d / norm)
+    return float(1.0 / np.sqrt(np.sum((local / e.radii) ** 2)))
 
 
 def ellipsoid_radii(points: np.ndarray, half: bool = False, view: Optional[np.ndarray] = None,

@@ -6,9 +6,9 @@ from scipy.spatial.transform import Rotation
 from sensors.frame import RIPE, LEAF, DeviceInfo, GroundTruth, RGBDFrame
 from sensors.geometry import Intrinsics
 from segmentation.shape import (
-    OutlierFilter, align_long_axis, berry_instances, complete_half_view, describe_berry, ellipsoid_radii,
-    min_volume_ellipsoid, normal_change_rate, occluded_outline, real_sph_harm, remove_outliers, roundness, sh_fit,
-    sh_power, sh_spectrum, surface_band)
+    OutlierFilter, align_long_axis, berry_ellipsoid, berry_instances, complete_half_view, describe_berry, ellipsoid_radii,
+    min_volume_ellipsoid, normal_change_rate, occluded_outline, radius_along, real_sph_harm, remove_outliers, roundness,
+    sh_fit, sh_power, sh_spectrum, surface_band)
 
 RADII = np.array([0.020, 0.015, 0.012])          # a berry-sized ellipsoid, metres
 CENTRE = np.array([0.04, -0.03, 0.50])           # half a metre in front of the camera
@@ -153,6 +153,21 @@ def test_normalised_radii_have_unit_length_smallest_first():
     pts, _ = ellipsoid_surface(2000)
     radii = ellipsoid_radii(pts)
     np.testing.assert_allclose(radii, np.sort(RADII) / np.linalg.norm(RADII), atol=2e-3)
+
+
+def test_radius_along_a_direction_reaches_the_surface_of_the_fitted_ellipsoid():
+    pts, _ = ellipsoid_surface(4000)
+    e = berry_ellipsoid(pts)
+    for axis, radius in zip(ROTATION.T, RADII):                  # along each axis: that radius
+        assert radius_along(e, -3.0 * axis) == pytest.approx(radius, rel=0.01)
+    # Along any other direction: as far as the surface point nearest that direction from the centre.
+    for direction in np.random.default_rng(1).normal(size=(5, 3)):
+        direction /= np.linalg.norm(direction)
+        offsets = pts - CENTRE
+        nearest = offsets[np.argmax(offsets @ direction / np.linalg.norm(offsets, axis=1))]
+        assert radius_along(e, direction) == pytest.approx(np.linalg.norm(nearest), rel=0.02)
+    with pytest.raises(ValueError, match="non-zero"):
+        radius_along(e, np.zeros(3))
 
 
 def test_spherical_harmonics_fit_reproduces_a_known_function():

@@ -1,0 +1,104 @@
+"""How far each sensor flattens the farm's berries along its line of sight, and how much of that the
+smallest radius shows. A depth sensor's errors lie along its rays: ΔP pushes a berry's face back along
+them, a stereo plate replaces its relief there. They shorten the enclosing ellipsoid's radius along the
+view; the paper's smallest radius shows that only where it is the one along the view, on berries that
+face the camera with their flattest side.
+
+    bash .ci/env python -m tests.fidelity.along_view [--seed 3] [--stops 30] [--reference URI] [--camera URI ...]
+
+The berries are those of `berrysense evaluate-shape` (the same stops, clean-up and completed single
+views), compared on the same berries with a reference, emulated://paper?reflectance=0 by default. Prints a
+Markdown table per source: berries measured by both, ×r₁ (the mean smallest normalised radius over the
+reference's, as evaluate-shape gives it), ×radius along the view (the ellipsoid's radius along the ray
+to the berry's centroid, normalised as the radii are), and ×r₁ of the berries whose reference smallest
+axis lies 0–30°, 30–60° and 60–90° from the view. Run on demand; not part of the test suite.
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+
+from segmentation.shape import Ellipsoid, berry_ellipsoid, berry_instances, radius_along
+from segmentation.shape_eval import ShapeSource, parse_source, source_stops, stop_positions
+
+REFERENCE = "emulated://paper?reflectance=0"
+CAMERAS = ("emulated://paper?reflectance=1", "emulated://dcam710", "emulated://d435")
+ANGLES = ((0, 30), (30, 60), (60, 90))      # degrees between the reference's smallest axis and the view
+
+
+@dataclass(frozen=True)
+class ViewedBerry:
+    """One berry's completed ellipsoid as a sensor saw it: r1, the smallest radius, and along, the
+    radius along the view, both over the radii's Euclidean norm; angle: degrees between the smallest
+    axis and the view."""
+
+    r1: float
+    along: float
+    angle: float
+
+
+def viewed(e: Ellipsoid, view: np.ndarray) -> ViewedBerry:
+    """The ViewedBerry of ellipsoid e seen along `view` (3,), a unit vector."""
+    norm = np.linalg.norm(e.radii)
+    smallest = e.rotation[:, np.argmin(e.radii)]
+    angle = np.degrees(np.arccos(min(abs(float(smallest @ view)), 1.0)))
+    return ViewedBerry(r1=float(e.radii.min() / norm), along=radius_along(e, view) / norm, angle=float(angle))
+
+
+def measure(source: ShapeSource, positions: list[float]) -> dict[tuple[int, int], ViewedBerry]:
+    """{(stop, instance): ViewedBerry} of the ripe berries a source gives at each position."""
+    out = {}
+    for stop, frame in source_stops(source, positions):
+        for instance, berry in berry_instances(frame, truth_depth=source.truth).items():
+            try:
+                e = berry_ellipsoid(berry.points, half=True, silhouette=berry.silhouette)
+            except ValueError:
+                continue                                      # degenerate after clean-up
+            view = berry.points.mean(axis=0)
+            out[(stop, instance)] = viewed(e, view / np.linalg.norm(view))
+    return out
+
+
+def row(name: str, mine: dict, reference: dict) -> str:
+    """The table row of one source over the reference, on the berries both measured."""
+    keys = sorted(set(mine) & set(reference))
+
+    def ratio(field: str, ks: list) -> str:
+        if not ks:
+            return "—"
+        return f"×{np.mean([getattr(mine[k], field) for k in ks]) / np.mean([getattr(reference[k], field) for k in ks]):.2f}"
+
+    bands = [[k for k in keys if low <= reference[k].angle and (reference[k].angle < high or high == 90)]
+             for low, high in ANGLES]
+    return (f"| {name} | {len(keys)} | {ratio('r1', keys)} | {ratio('along', keys)} | "
+            + " | ".join(f"{len(ks)}, {ratio('r1', ks)}" for ks in bands) + " |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--start", type=float, default=1.0)
+    parser.add_argument("--step", type=float, default=0.2)
+    parser.add_argument("--stops", type=int, default=30)
+    parser.add_argument("--reference", default=REFERENCE, metavar="URI",
+                        help=f"the source the others are compared with (default {REFERENCE})")
+    parser.add_argument("--camera", action="append", metavar="URI",
+                        help="a source as evaluate-shape takes it (repeatable; default: the paper sensor with "
+                             "reflectance, the DCAM710 and the D435)")
+    args = parser.parse_args()
+    positions = stop_positions(args.start, args.step, args.stops)
+    reference = measure(parse_source(args.reference, args.seed), positions)
+    print(f"farm seed {args.seed}, {args.stops} stops from {args.start} m; reference {args.reference}, "
+          f"{len(reference)} berries\n")
+    print("| source | berries | ×r₁ | ×radius along the view | " +
+          " | ".join(f"smallest axis {low}–{high}° from the view: berries, ×r₁" for low, high in ANGLES) + " |")
+    print("|---" * (4 + len(ANGLES)) + "|")
+    print(row(args.reference, reference, reference))
+    for uri in args.camera or CAMERAS:
+        print(row(uri, measure(parse_source(uri, args.seed), positions), reference), flush=True)
+
+
+if __name__ == "__main__":
+    main()
