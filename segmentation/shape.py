@@ -8,7 +8,7 @@
   et al.), Δk the distance from each point to the ellipsoid surface along the ray from its centre; 1 is a
   perfect ellipsoid, lower is sharper, more irregular or noisier.
 - `ellipsoid_radii`: the ellipsoid's radii normalised to unit length, for comparing berry proportions;
-  `radius_along`: its radius along a direction (the view: the berry's half-depth).
+  `radius_along`: the distance from its centre to its surface along a direction (the view).
 - `sh_spectrum`: power per degree of the spherical-harmonics expansion of the berry's radius function.
 - `normal_change_rate`: N = min(e)/Σe of the local covariance eigenvalues, per point of an organised cloud.
 - `berry_instances`: per-berry single views of a frame, chosen and cleaned up automatically
@@ -390,9 +390,9 @@ def _unit_radii(radii: np.ndarray) -> np.ndarray:
 
 
 def radius_along(e: Ellipsoid, direction: np.ndarray) -> float:
-    """The ellipsoid's radius (m) along `direction` (3,, any length): from its centre to its surface.
-    Seen along the view, it is the berry's half-depth, which a sensor's errors along its rays shorten
-    or lengthen whichever of the radii it is."""
+    """The distance (m) from the ellipsoid's centre to its surface along `direction` (3,), a vector of
+    any length. Along the view it is what a sensor's errors along its rays shorten or lengthen, whether
+    or not it is one of the radii (the berry's half-depth only when the view lies along an axis)."""
     d = np.asarray(direction, np.float64)
     norm = np.linalg.norm(d)
     if not np.isfinite(norm) or norm == 0:

@@ -6,9 +6,9 @@ from scipy.spatial.transform import Rotation
 from sensors.frame import RIPE, LEAF, DeviceInfo, GroundTruth, RGBDFrame
 from sensors.geometry import Intrinsics
 from segmentation.shape import (
-    OutlierFilter, align_long_axis, berry_ellipsoid, berry_instances, complete_half_view, describe_berry, ellipsoid_radii,
-    min_volume_ellipsoid, normal_change_rate, occluded_outline, radius_along, real_sph_harm, remove_outliers, roundness,
-    sh_fit, sh_power, sh_spectrum, surface_band)
+    Ellipsoid, OutlierFilter, align_long_axis, berry_instances, complete_half_view, describe_berry, ellipsoid_radii,
+    min_volume_ellipsoid, normal_change_rate, occluded_outline, radius_along, real_sph_harm, remove_outliers,
+    roundness, sh_fit, sh_power, sh_spectrum, surface_band)
 
 RADII = np.array([0.020, 0.015, 0.012])          # a berry-sized ellipsoid, metres
 CENTRE = np.array([0.04, -0.03, 0.50])           # half a metre in front of the camera
@@ -155,19 +155,19 @@ def test_normalised_radii_have_unit_length_smallest_first():
     np.testing.assert_allclose(radii, np.sort(RADII) / np.linalg.norm(RADII), atol=2e-3)
 
 
-def test_radius_along_a_direction_reaches_the_surface_of_the_fitted_ellipsoid():
-    pts, _ = ellipsoid_surface(4000)
-    e = berry_ellipsoid(pts)
+def test_radius_along_a_direction_reaches_the_ellipsoid_surface():
+    e = Ellipsoid(CENTRE, RADII, ROTATION)
     for axis, radius in zip(ROTATION.T, RADII):                  # along each axis: that radius
-        assert radius_along(e, -3.0 * axis) == pytest.approx(radius, rel=0.01)
-    # Along any other direction: as far as the surface point nearest that direction from the centre.
-    for direction in np.random.default_rng(1).normal(size=(5, 3)):
-        direction /= np.linalg.norm(direction)
-        offsets = pts - CENTRE
-        nearest = offsets[np.argmax(offsets @ direction / np.linalg.norm(offsets, axis=1))]
-        assert radius_along(e, direction) == pytest.approx(np.linalg.norm(nearest), rel=0.02)
-    with pytest.raises(ValueError, match="non-zero"):
-        radius_along(e, np.zeros(3))
+        assert radius_along(e, -3.0 * axis) == pytest.approx(radius)
+    for direction in np.random.default_rng(1).normal(size=(20, 3)):
+        reach = radius_along(e, direction) * direction / np.linalg.norm(direction)
+        assert np.sum((ROTATION.T @ reach / RADII) ** 2) == pytest.approx(1.0)
+    # Halfway between the largest and the smallest axis: 1 / sqrt((1/20² + 1/12²) / 2) mm, not either radius.
+    oblique = ROTATION[:, 0] + ROTATION[:, 2]
+    assert radius_along(e, oblique) == pytest.approx(0.0145521, rel=1e-5)
+    for bad in (np.zeros(3), np.array([np.nan, 0.0, 1.0])):
+        with pytest.raises(ValueError, match="non-zero"):
+            radius_along(e, bad)
 
 
 def test_spherical_harmonics_fit_reproduces_a_known_function():
