@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from typing import Iterator, Optional, Sequence
 
+import numpy as np
+
 from sensors.camera import DepthCamera
-from sensors.frame import RGBDFrame
+from sensors.frame import RIPE, RGBDFrame
 from sensors.motion import frames_at
 from sensors.registry import open_platform
 
@@ -16,3 +18,13 @@ def farm_frames(camera: DepthCamera, seed: int,
     platform = open_platform(f"emulated://grbl?link=memory&homing=0&seed={seed}&at={positions[0]}")
     with platform:
         yield from frames_at(camera, positions, platform)
+
+
+def clipped_berry_pixels(frame: RGBDFrame) -> np.ndarray:
+    """(clipped, all) counts (2,) int of the ripe berries' pixels in a stereo frame's left IR image:
+    clipped at 255, where the imager saturates and the projector's dots are lost; (0, 0) for a frame
+    without an IR pair or without ground truth."""
+    if frame.ir_right is None or frame.truth is None:
+        return np.zeros(2, int)
+    berry = frame.truth.labels == RIPE
+    return np.array([int((frame.ir[berry] == 255).sum()), int(berry.sum())])

@@ -6,8 +6,9 @@ without reflectance (emulated://paper?reflectance=0), as `berrysense evaluate-sh
                                                       [--instrument completed|as-seen] [--only WORDS ...]
 
 Prints a Markdown table: berries measured by both, mean roundness and mean smallest normalised radius
-over the simulated sensor's on the same berries (×R, ×r₁) with their bootstrap standard errors, and
-their change from the default D435.
+over the simulated sensor's on the same berries (×R, ×r₁) with their bootstrap standard errors, their
+change from the default D435, and the share of the ripe berries' pixels that the left IR image clips
+(255: the imager saturates there and the dots are lost).
 Run on demand (minutes); not part of the test suite.
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ from emulation.world import World, shared_world
 from segmentation.shape import BerryShape, berry_instances
 from segmentation.shape_eval import COMPLETED, INSTRUMENTS, ShapeSource, SourceShapes, check_instrument, describe_view
 from sensors.realsense_filters import FilterSettings
-from tests.fidelity import farm_frames
+from tests.fidelity import clipped_berry_pixels, farm_frames
 
 
 def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435Camera]]:
@@ -96,14 +97,16 @@ def frame_shapes(frame, truth: bool = False, instrument: str = COMPLETED) -> dic
 
 
 def measure(camera, positions: list[float], seed: int, truth: bool = False,
-            instrument: str = COMPLETED) -> dict:
+            instrument: str = COMPLETED) -> tuple[dict, np.ndarray]:
     """{(stop, instance): shape} of the ripe berries seen, the camera moved to each position by the
-    emulated platform of farm `seed`, measured as `instrument` says (segmentation.shape_eval.INSTRUMENTS)."""
-    out = {}
+    emulated platform of farm `seed`, measured as `instrument` says (segmentation.shape_eval.INSTRUMENTS);
+    and the (clipped, all) counts of their pixels in the left IR images (clipped_berry_pixels)."""
+    out, clipped = {}, np.zeros(2, int)
     for stop, (_, frame) in enumerate(farm_frames(camera, seed, positions)):
         if frame is not None:                     # None: the camera gave no frame at this stop
             out.update({(stop, k): v for k, v in frame_shapes(frame, truth, instrument).items()})
-    return out
+            clipped += clipped_berry_pixels(frame)
+    return out, clipped
 
 
 def ratios(shapes: dict, reference: dict) -> tuple[int, float, float]:
@@ -145,22 +148,22 @@ def main() -> None:
     args = parser.parse_args()
     world = shared_world(args.seed)
     positions = [args.start + i * args.step for i in range(args.stops)]
-    reference = measure(PaperCamera(world, PaperParams(reflectance=False), seed=args.seed), positions, args.seed,
-                        instrument=args.instrument)
+    reference, _ = measure(PaperCamera(world, PaperParams(reflectance=False), seed=args.seed), positions,
+                           args.seed, instrument=args.instrument)
     print(f"farm seed {args.seed}, {args.stops} stops from {args.start} m every {args.step} m, sun {args.sun}; "
           f"reference emulated://paper?reflectance=0 ({len(reference)} berries); instrument {args.instrument}\n")
-    print("| D435 variant | berries | ×R | ×r₁ | Δ×R | Δ×r₁ |")
-    print("|---|---|---|---|---|---|")
+    print("| D435 variant | berries | ×R | ×r₁ | Δ×R | Δ×r₁ | berry pixels clipped |")
+    print("|---|---|---|---|---|---|---|")
     base = None
     chosen = {name: make for name, make in variants(world, args.seed, args.sun).items()
               if name.startswith("default") or not args.only or any(word in name for word in args.only)}
     for name, make in chosen.items():
-        shapes = measure(make(), positions, args.seed, instrument=args.instrument)
+        shapes, clipped = measure(make(), positions, args.seed, instrument=args.instrument)
         n, r, r1 = ratios(shapes, reference)
         se, se1 = standard_errors(shapes, reference)
         base = base or (r, r1)
         print(f"| {name} | {n} | ×{r:.2f} ± {se:.2f} | ×{r1:.2f} ± {se1:.2f} | {r - base[0]:+.2f} | "
-              f"{r1 - base[1]:+.2f} |", flush=True)
+              f"{r1 - base[1]:+.2f} | {clipped[0] / max(clipped[1], 1):.3f} |", flush=True)
     print("\n±: bootstrap standard error over the berries measured (tests.fidelity.ablate_d435.standard_errors)")
 
 
