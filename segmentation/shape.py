@@ -669,15 +669,18 @@ def berry_instances(frame: RGBDFrame, mask: Optional[np.ndarray] = None, classes
 @dataclass(frozen=True)
 class BerryShape:
     """Shape indicators of one berry: roundness, normalised radii (3,) smallest first, SH power
-    spectrum (degree+1,), the number of points they came from, and the berry's distance: the median
+    spectrum (degree+1,), the number of points they came from, the berry's distance: the median
     depth of those points (m, along the optical axis), on which a sensor's resolution of its relief
-    depends."""
+    depends; and along: the ellipsoid's radius along the view (radius_along the ray from the camera to
+    the points' centroid), normalised as the radii are: what a sensor's errors along its rays shorten,
+    whether or not it is the smallest radius."""
 
     roundness: float
     radii: np.ndarray
     spectrum: np.ndarray
     points: int
     distance: float = float("nan")
+    along: float = float("nan")
 
 
 def describe_berry(berry: np.ndarray | BerryView, half: bool = True, degree: int = 10,
@@ -690,4 +693,5 @@ def describe_berry(berry: np.ndarray | BerryView, half: bool = True, degree: int
     e = berry_ellipsoid(seen, half, silhouette=silhouette, margin=margin, surface=surface)
     return BerryShape(roundness=_roundness(seen, e, margin, reading), radii=_unit_radii(e.radii),
                       spectrum=_spectrum(_completed(seen, e.mirror), degree), points=len(seen),
-                      distance=float(np.median(seen[:, 2])))
+                      distance=float(np.median(seen[:, 2])),
+                      along=radius_along(e, seen.mean(axis=0)) / float(np.linalg.norm(e.radii)))

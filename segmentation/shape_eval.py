@@ -143,14 +143,24 @@ class SourceShapes:
         the berries the two sources measured alike (same stop, same berry), and how many there are;
         band: only those whose distance in the reference lies in [near, far) metres. NaN ratios when
         they share none."""
-        mine = dict(zip(self.keys, self.berries))
+        common = self._shared(reference, band)
+        return (self._mean_ratio(reference, common, lambda b: b.roundness),
+                self._mean_ratio(reference, common, lambda b: b.radii[0]), len(common))
+
+    def along_relative_to(self, reference: "SourceShapes") -> float:
+        """Mean normalised radius along the view (BerryShape.along) over the reference's, on the berries
+        both measured; NaN when they share none."""
+        return self._mean_ratio(reference, self._shared(reference), lambda b: b.along)
+
+    def _shared(self, reference: "SourceShapes", band: Optional[tuple[float, float]] = None) -> list:
         theirs = dict(zip(reference.keys, reference.berries))
-        common = [k for k in mine if k in theirs and (band is None or band[0] <= theirs[k].distance < band[1])]
-        if not common:
-            return float("nan"), float("nan"), 0
-        ratio = [np.mean([getattr(d[k], "roundness") for k in common]) for d in (mine, theirs)]
-        smallest = [np.mean([d[k].radii[0] for k in common]) for d in (mine, theirs)]
-        return float(ratio[0] / ratio[1]), float(smallest[0] / smallest[1]), len(common)
+        return [k for k in self.keys if k in theirs and (band is None or band[0] <= theirs[k].distance < band[1])]
+
+    def _mean_ratio(self, reference: "SourceShapes", keys: list, value) -> float:
+        if not keys:
+            return float("nan")
+        mine, theirs = dict(zip(self.keys, self.berries)), dict(zip(reference.keys, reference.berries))
+        return float(np.mean([value(mine[k]) for k in keys]) / np.mean([value(theirs[k]) for k in keys]))
 
 
 def source_stops(source: ShapeSource, positions: Sequence[float]) -> Iterator[tuple[int, RGBDFrame]]:
@@ -277,6 +287,7 @@ def table_rows(results: Sequence[SourceShapes]) -> list[dict]:
             "roundness_mean": mean, "roundness_sd": sd, "radii": [float(x) for x in r.radii],
             "relative_to": ref.source.name if ref is not None else "", "common_berries": common,
             "roundness_ratio": ratio_r, "smallest_radius_ratio": ratio_small,
+            "along_view_ratio": r.along_relative_to(ref) if ref is not None else float("nan"),
             "paper_row": r.paper or "", "paper_roundness_mean": paper[0] if paper else None,
             "paper_roundness_sd": paper[1] if paper else None, "paper_radii": list(paper[2]) if paper else None,
             "paper_roundness_ratio": paper[0] / base[0] if paper else None,
@@ -345,9 +356,9 @@ def _ratio(v: Optional[float]) -> str:
 def format_table(results: Sequence[SourceShapes]) -> str:
     """The shape table as Markdown, the paper's figures beside ours; ×: ratio to the simulated sensor
     without reflectance (ours on the same berries)."""
-    lines = ["| source | frames | berries | roundness | ellipsoid radii | same berries | ×R | ×r₁ | "
+    lines = ["| source | frames | berries | roundness | ellipsoid radii | same berries | ×R | ×r₁ | ×r_view | "
              "paper (row) | paper roundness | paper radii | paper ×R | paper ×r₁ |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in table_rows(results):
         radii = "[" + ", ".join(f"{x:.2f}" for x in row["radii"]) + "]"
         if row["paper_roundness_mean"] is not None:
@@ -358,10 +369,13 @@ def format_table(results: Sequence[SourceShapes]) -> str:
             paper = "— | — | — | — | —"
         lines.append(f"| {row['source']} | {row['frames']} | {row['berries']} | "
                      f"{row['roundness_mean']:.2f} ± {row['roundness_sd']:.2f} | {radii} | {row['common_berries']} | "
-                     f"{_ratio(row['roundness_ratio'])} | {_ratio(row['smallest_radius_ratio'])} | {paper} |")
+                     f"{_ratio(row['roundness_ratio'])} | {_ratio(row['smallest_radius_ratio'])} | "
+                     f"{_ratio(row['along_view_ratio'])} | {paper} |")
     ref = reference(results)
     note = (f"\n×R, ×r₁: mean roundness and mean smallest normalised radius over those of {ref.source.name} "
-            "on the same berries (same stop, same berry); paper ×: the paper's rows over its simu − reflectance.\n"
+            "on the same berries (same stop, same berry); ×r_view: the same of the normalised radius along the "
+            "view (the ray to each berry), which a sensor's errors along its rays shorten whichever radius it "
+            "is; paper ×: the paper's rows over its simu − reflectance.\n"
             if ref is not None else "")
     if any(r.instrument == AS_SEEN for r in results):
         note += ("\nInstrument: as seen, the minimum-volume ellipsoid holding every cleaned point of each view as "
@@ -386,7 +400,7 @@ def write_table_csv(results: Sequence[SourceShapes], path: str | Path) -> Path:
         writer.writerow(["source", "frames", "berries", "roundness_mean", "roundness_sd",
                          "radius_1", "radius_2", "radius_3", "relative_to", "common_berries", "roundness_ratio",
                          "smallest_radius_ratio", "paper_row", "paper_roundness_mean", "paper_roundness_sd",
-                         "paper_roundness_ratio", "paper_smallest_radius_ratio", "instrument"])
+                         "paper_roundness_ratio", "paper_smallest_radius_ratio", "instrument", "along_view_ratio"])
         num = _csv_number
         for row in table_rows(results):
             writer.writerow([row["source"], row["frames"], row["berries"], num(row["roundness_mean"]),
@@ -394,7 +408,7 @@ def write_table_csv(results: Sequence[SourceShapes], path: str | Path) -> Path:
                              row["common_berries"], num(row["roundness_ratio"]), num(row["smallest_radius_ratio"]),
                              row["paper_row"], num(row["paper_roundness_mean"]), num(row["paper_roundness_sd"]),
                              num(row["paper_roundness_ratio"]), num(row["paper_smallest_radius_ratio"]),
-                             row["instrument"]])
+                             row["instrument"], num(row["along_view_ratio"])])
     return path
 
 

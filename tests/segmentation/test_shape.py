@@ -170,6 +170,24 @@ def test_radius_along_a_direction_reaches_the_ellipsoid_surface():
             radius_along(e, bad)
 
 
+def test_described_berry_gives_its_radius_along_the_view_and_a_flattened_face_shortens_it():
+    centre = np.array([0.0, 0.0, 0.5])
+    # Seen along its shortest axis (z), then turned so that its longest one lies along the view: the
+    # radius along the view follows the pose, the smallest radius does not.
+    for rotation, radius in ((np.eye(3), RADII[2]), (np.eye(3)[:, [2, 0, 1]], RADII[0])):
+        pts, normals = ellipsoid_surface(4000, rotation=rotation, centre=centre)
+        shape = describe_berry(seen_from_origin(pts, normals), half=True, margin=0.0)
+        assert shape.along == pytest.approx(radius / np.linalg.norm(RADII), abs=0.015)
+        assert shape.radii[0] == pytest.approx(RADII[2] / np.linalg.norm(RADII), abs=0.015)
+    # The face moved back halfway to the rim plane: half the depth along the view.
+    pts, normals = ellipsoid_surface(4000, rotation=np.eye(3), centre=centre)
+    flat = seen_from_origin(pts, normals)
+    flat[:, 2] = centre[2] - 0.5 * (centre[2] - flat[:, 2])
+    halved = RADII * [1.0, 1.0, 0.5]
+    assert describe_berry(flat, half=True, margin=0.0).along == pytest.approx(halved[2] / np.linalg.norm(halved),
+                                                                              abs=0.015)
+
+
 def test_spherical_harmonics_fit_reproduces_a_known_function():
     rng = np.random.default_rng(3)
     polar = np.arccos(rng.uniform(-1, 1, 3000))

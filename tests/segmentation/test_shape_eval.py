@@ -58,8 +58,12 @@ def test_table_puts_the_papers_figures_beside_ours(results):
                                                        / mean(noisy, lambda b: b.roundness))
     assert rows[0]["smallest_radius_ratio"] == pytest.approx(mean(truth, lambda b: b.radii[0])
                                                              / mean(noisy, lambda b: b.radii[0]))
+    assert rows[0]["along_view_ratio"] == pytest.approx(mean(truth, lambda b: b.along)
+                                                        / mean(noisy, lambda b: b.along))
+    assert all(np.isfinite(b.along) and 0 < b.along < 1 for r in results for b in r.berries)
     assert rows[0]["paper_roundness_ratio"] == pytest.approx(0.80 / 0.52)
     assert f"×{rows[0]['roundness_ratio']:.2f}" in text and "×1.54" in text
+    assert "×r_view" in text and f"×{rows[0]['along_view_ratio']:.2f}" in text
 
 
 def test_as_seen_the_instrument_measures_a_cap_that_noise_thickens(results):
