@@ -8,7 +8,8 @@
   et al.), Δk the distance from each point to the ellipsoid surface along the ray from its centre; 1 is a
   perfect ellipsoid, lower is sharper, more irregular or noisier.
 - `ellipsoid_radii`: the ellipsoid's radii normalised to unit length, for comparing berry proportions;
-  `radius_along`: the distance from its centre to its surface along a direction (the view).
+  `radius_along`: the distance from its centre to its surface along a direction (`radius_along_view`:
+  along the view, normalised as the radii).
 - `sh_spectrum`: power per degree of the spherical-harmonics expansion of the berry's radius function.
 - `normal_change_rate`: N = min(e)/Σe of the local covariance eigenvalues, per point of an organised cloud.
 - `berry_instances`: per-berry single views of a frame, chosen and cleaned up automatically
@@ -401,6 +402,12 @@ def radius_along(e: Ellipsoid, direction: np.ndarray) -> float:
     return float(1.0 / np.sqrt(np.sum((local / e.radii) ** 2)))
 
 
+def radius_along_view(e: Ellipsoid, points: np.ndarray) -> float:
+    """The ellipsoid's radius along the ray from the camera (the origin) to the centroid of `points`
+    (N, 3, camera frame, metres), over the radii's Euclidean norm: BerryShape.along."""
+    return radius_along(e, np.mean(points, axis=0)) / float(np.linalg.norm(e.radii))
+
+
 def ellipsoid_radii(points: np.ndarray, half: bool = False, view: Optional[np.ndarray] = None,
                     silhouette: Optional[np.ndarray] = None, surface: bool = True) -> np.ndarray:
     """Radii (3,) of the berry's enclosing ellipsoid (berry_ellipsoid), smallest first, normalised to
@@ -693,5 +700,4 @@ def describe_berry(berry: np.ndarray | BerryView, half: bool = True, degree: int
     e = berry_ellipsoid(seen, half, silhouette=silhouette, margin=margin, surface=surface)
     return BerryShape(roundness=_roundness(seen, e, margin, reading), radii=_unit_radii(e.radii),
                       spectrum=_spectrum(_completed(seen, e.mirror), degree), points=len(seen),
-                      distance=float(np.median(seen[:, 2])),
-                      along=radius_along(e, seen.mean(axis=0)) / float(np.linalg.norm(e.radii)))
+                      distance=float(np.median(seen[:, 2])), along=radius_along_view(e, seen))

@@ -28,3 +28,8 @@ def clipped_berry_pixels(frame: RGBDFrame) -> np.ndarray:
         return np.zeros(2, int)
     berry = frame.truth.labels == RIPE
     return np.array([int((frame.ir[berry] == 255).sum()), int(berry.sum())])
+
+
+def clipped_share(counts: np.ndarray) -> float:
+    """The clipped share of clipped_berry_pixels' (clipped, all) counts; NaN where there are none."""
+    return float(counts[0] / counts[1]) if counts[1] else float("nan")

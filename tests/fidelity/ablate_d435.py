@@ -28,7 +28,7 @@ from emulation.world import World, shared_world
 from segmentation.shape import BerryShape, berry_instances
 from segmentation.shape_eval import COMPLETED, INSTRUMENTS, ShapeSource, SourceShapes, check_instrument, describe_view
 from sensors.realsense_filters import FilterSettings
-from tests.fidelity import clipped_berry_pixels, farm_frames
+from tests.fidelity import clipped_berry_pixels, clipped_share, farm_frames
 
 
 def variants(world: World, seed: int, sun: float) -> dict[str, Callable[[], D435Camera]]:
@@ -163,7 +163,7 @@ def main() -> None:
         se, se1 = standard_errors(shapes, reference)
         base = base or (r, r1)
         print(f"| {name} | {n} | ×{r:.2f} ± {se:.2f} | ×{r1:.2f} ± {se1:.2f} | {r - base[0]:+.2f} | "
-              f"{r1 - base[1]:+.2f} | {clipped[0] / max(clipped[1], 1):.3f} |", flush=True)
+              f"{r1 - base[1]:+.2f} | {clipped_share(clipped):.3f} |", flush=True)
     print("\n±: bootstrap standard error over the berries measured (tests.fidelity.ablate_d435.standard_errors)")
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from threadpoolctl import threadpool_limits
 
-from segmentation.shape import Ellipsoid, berry_ellipsoid, berry_instances, radius_along
+from segmentation.shape import Ellipsoid, berry_ellipsoid, berry_instances, radius_along_view
 from segmentation.shape_eval import ShapeSource, parse_source, source_stops, stop_positions
 from sensors.registry import open_camera
 
@@ -44,12 +44,14 @@ class ViewedBerry:
     angle: float
 
 
-def viewed(e: Ellipsoid, view: np.ndarray) -> ViewedBerry:
-    """The ViewedBerry of ellipsoid e (camera frame) seen along `view` (3,), a unit vector there."""
-    norm = np.linalg.norm(e.radii)
+def viewed(e: Ellipsoid, points: np.ndarray) -> ViewedBerry:
+    """The ViewedBerry of ellipsoid e fitted to a berry's points (N, 3, camera frame, metres)."""
+    view = np.mean(points, axis=0)
+    view /= np.linalg.norm(view)
     smallest = e.rotation[:, np.argmin(e.radii)]
     angle = np.degrees(np.arccos(min(abs(float(smallest @ view)), 1.0)))
-    return ViewedBerry(r1=float(e.radii.min() / norm), along=radius_along(e, view) / norm, angle=float(angle))
+    return ViewedBerry(r1=float(e.radii.min() / np.linalg.norm(e.radii)), along=radius_along_view(e, points),
+                       angle=float(angle))
 
 
 def measure(source: ShapeSource, positions: list[float]) -> Berries:
@@ -62,8 +64,7 @@ def measure(source: ShapeSource, positions: list[float]) -> Berries:
                     e = berry_ellipsoid(berry.points, half=True, silhouette=berry.silhouette)
                 except ValueError:
                     continue                                  # degenerate after clean-up
-                view = berry.points.mean(axis=0)
-                out[(stop, instance)] = viewed(e, view / np.linalg.norm(view))
+                out[(stop, instance)] = viewed(e, berry.points)
     return out
 
 

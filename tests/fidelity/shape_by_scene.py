@@ -7,8 +7,8 @@ berries from simple scenes to the farm, relative to the paper's simulated sensor
 
 Scenes, each a row of berries at --distance m in front of the camera (level, looking straight at them)
 with a leaf-covered wall --wall m behind (and with --white-ground the farm's white aisle ground cover
-0.35 m below the camera from 0.3 to 1.5 m ahead, in the lower part of the view where the wall is far
-enough not to hide it: 0.5 m behind the berries or more):
+0.35 m below the camera from 0.3 to 1.5 m ahead, in the lower part of the D435's view: the wall must
+then stand 0.63 m or more ahead, or it hides the cover):
 - smooth: the farm's berry profiles without their irregularity (solids of revolution), hanging plumb;
 - irregular: the same berries with the farm's lobes, flat sides, shoulders and achene pits, plumb;
 - hung: those irregular berries tilted and spun as the farm's plants hang them;
@@ -37,10 +37,14 @@ from emulation.paper import PaperCamera, PaperParams
 from emulation.plant import hang, hang_pose
 from emulation.scene import Scene, SceneObject
 from emulation.world import World, looking_at_row, shared_world
-from tests.fidelity import clipped_berry_pixels
+from tests.fidelity import clipped_berry_pixels, clipped_share
 from tests.fidelity.ablate_d435 import frame_shapes, measure, ratios
 
 BERRIES = 7                     # per group, 6 cm apart across the view
+# m ahead of the camera from which the ground cover, 0.35 m below, shows below the wall: the D435's
+# lowest row looks 29° down at 848x480, so it meets the cover 0.63 m ahead (the D435's exposure is what
+# the cover changes).
+GROUND_IN_VIEW = 0.63
 LEVEL = looking_at_row(tilt_deg=0.0)
 
 
@@ -97,7 +101,7 @@ def shapes_of(camera) -> tuple[dict, np.ndarray]:
 def cell(shapes: dict, reference: dict, clipped: np.ndarray) -> str:
     n, r, r1 = ratios(shapes, reference)
     text = f"{n}, ×{r:.2f} / ×{r1:.2f}" if n else "—"
-    return text + (f", {clipped[0] / clipped[1]:.2f} clipped" if clipped[1] else "")
+    return text + (f", {clipped_share(clipped):.2f} clipped" if clipped[1] else "")
 
 
 def main() -> None:
@@ -108,10 +112,14 @@ def main() -> None:
     parser.add_argument("--stops", type=int, default=8, help="farm stops (0: no farm row)")
     parser.add_argument("--wall", type=float, default=0.15, help="m from the berries to the leaf wall behind")
     parser.add_argument("--white-ground", action="store_true",
-                        help="white ground cover in view below the simple scenes' berries, as the farm's aisle")
+                        help="white ground cover below the simple scenes' berries, as the farm's aisle "
+                             "(needs --distance + --wall of 0.63 m or more)")
     args = parser.parse_args()
-    if args.wall <= 0:
+    if not args.wall > 0:
         raise SystemExit(f"--wall {args.wall}: give the leaf wall's distance behind the berries, > 0 m")
+    if args.white_ground and args.distance + args.wall < GROUND_IN_VIEW:
+        raise SystemExit(f"--white-ground: the leaf wall {args.distance + args.wall:.2f} m ahead hides the ground "
+                         f"cover; give --wall so that it stands {GROUND_IN_VIEW} m or more ahead")
     print(f"berries {args.distance} m from the camera (simple scenes, {args.groups}×{BERRIES} berries, a leaf "
           f"wall {args.wall} m behind{', white ground cover below' if args.white_ground else ''}); "
           f"farm seed {args.seed}, {args.stops} stops\n")

@@ -179,6 +179,14 @@ def test_described_berry_gives_its_radius_along_the_view_and_a_flattened_face_sh
         shape = describe_berry(seen_from_origin(pts, normals), half=True, margin=0.0)
         assert shape.along == pytest.approx(radius / np.linalg.norm(RADII), abs=0.015)
         assert shape.radii[0] == pytest.approx(RADII[2] / np.linalg.norm(RADII), abs=0.015)
+    # Off the optical axis the view is the ray to the berry, not the axis: turned to face that ray with
+    # its shortest axis, the berry shows that radius along it.
+    centre_off = np.array([0.3, 0.0, 0.5])
+    ray = centre_off / np.linalg.norm(centre_off)
+    facing = np.column_stack([np.cross([0.0, 1.0, 0.0], ray), [0.0, 1.0, 0.0], ray])
+    pts, normals = ellipsoid_surface(4000, rotation=facing, centre=centre_off)
+    assert describe_berry(seen_from_origin(pts, normals), half=True, margin=0.0).along == pytest.approx(
+        RADII[2] / np.linalg.norm(RADII), abs=0.015)
     # The face moved back halfway to the rim plane: half the depth along the view.
     pts, normals = ellipsoid_surface(4000, rotation=np.eye(3), centre=centre)
     flat = seen_from_origin(pts, normals)

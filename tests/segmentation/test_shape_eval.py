@@ -60,7 +60,7 @@ def test_table_puts_the_papers_figures_beside_ours(results):
                                                              / mean(noisy, lambda b: b.radii[0]))
     assert rows[0]["along_view_ratio"] == pytest.approx(mean(truth, lambda b: b.along)
                                                         / mean(noisy, lambda b: b.along))
-    assert all(np.isfinite(b.along) and 0 < b.along < 1 for r in results for b in r.berries)
+    assert all(b.radii[0] - 1e-9 <= b.along <= b.radii[2] + 1e-9 for r in results for b in r.berries)
     assert rows[0]["paper_roundness_ratio"] == pytest.approx(0.80 / 0.52)
     assert f"×{rows[0]['roundness_ratio']:.2f}" in text and "×1.54" in text
     assert "×r_view" in text and f"×{rows[0]['along_view_ratio']:.2f}" in text
@@ -137,6 +137,10 @@ def test_report_writes_table_and_pictures(results, tmp_path):
         assert p.stat().st_size > 0
     assert (tmp_path / "report" / "spectral_profile.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len((tmp_path / "report" / "table.csv").read_text().splitlines()) == 3
+    with (tmp_path / "report" / "table.csv").open() as f:
+        along = [float(row["along_view_ratio"]) for row in csv.DictReader(f)]
+    assert along[1] == pytest.approx(1.0) and along[0] == pytest.approx(table_rows(results)[0]["along_view_ratio"],
+                                                                          abs=1e-4)
     by_distance = (tmp_path / "report" / "by_distance.csv").read_text().splitlines()
     assert by_distance[0].startswith("source,near_m,far_m") and len(by_distance) == 1 + len(distance_rows(results))
     assert len(by_distance) >= 3                            # both sources in at least one band
