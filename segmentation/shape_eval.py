@@ -19,7 +19,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Optional, Sequence
+from typing import Callable, Iterator, Optional, Sequence
 
 import matplotlib
 import numpy as np
@@ -152,11 +152,13 @@ class SourceShapes:
         both measured; NaN when they share none."""
         return self._mean_ratio(reference, self._shared(reference), lambda b: b.along)
 
-    def _shared(self, reference: "SourceShapes", band: Optional[tuple[float, float]] = None) -> list:
+    def _shared(self, reference: "SourceShapes",
+                band: Optional[tuple[float, float]] = None) -> list[tuple[int, int]]:
         theirs = dict(zip(reference.keys, reference.berries))
         return [k for k in self.keys if k in theirs and (band is None or band[0] <= theirs[k].distance < band[1])]
 
-    def _mean_ratio(self, reference: "SourceShapes", keys: list, value) -> float:
+    def _mean_ratio(self, reference: "SourceShapes", keys: list[tuple[int, int]],
+                    value: Callable[[BerryShape], float]) -> float:
         if not keys:
             return float("nan")
         mine, theirs = dict(zip(self.keys, self.berries)), dict(zip(reference.keys, reference.berries))

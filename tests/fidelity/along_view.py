@@ -20,7 +20,6 @@ import argparse
 from dataclasses import dataclass
 
 import numpy as np
-
 from threadpoolctl import threadpool_limits
 
 from segmentation.shape import Ellipsoid, berry_ellipsoid, berry_instances, radius_along_view
