@@ -38,13 +38,17 @@ def labels_of(frame: RGBDFrame) -> np.ndarray:
                      "or frames carrying a label image in extras['labels']")
 
 
-def strawberry_target(frame: RGBDFrame, all_fruit: bool = False) -> np.ndarray:
-    """(H, W) int64: 1 strawberry, 0 not, IGNORE where the depth is 0."""
+def strawberry_mask(frame: RGBDFrame, all_fruit: bool = False) -> np.ndarray:
+    """(H, W) bool: the strawberry pixels of the frame's labels, with depth or without."""
     labels = labels_of(frame)
     if labels.shape != frame.depth.shape:
         raise ValueError(f"label image {labels.shape} is not on the depth grid {frame.depth.shape}")
-    fruit = (labels == RIPE) | ((labels == UNRIPE) if all_fruit else False)
-    target = fruit.astype(np.int64)
+    return (labels == RIPE) | ((labels == UNRIPE) if all_fruit else False)
+
+
+def strawberry_target(frame: RGBDFrame, all_fruit: bool = False) -> np.ndarray:
+    """(H, W) int64: 1 strawberry, 0 not, IGNORE where the depth is 0."""
+    target = strawberry_mask(frame, all_fruit).astype(np.int64)
     target[frame.depth == 0] = IGNORE
     return target
 
@@ -73,13 +77,15 @@ def resize_frame(frame: RGBDFrame, width: int, height: int) -> RGBDFrame:
 
 def make_sample(frame: RGBDFrame, features: str = "pts+norm", size: tuple[int, int] | None = None,
                 all_fruit: bool = False) -> dict:
-    """One sample: dict(cloud (C, H, W) float32, valid (H, W) bool, target (H, W) int64).
+    """One sample: dict(cloud (C, H, W) float32, valid (H, W) bool, target (H, W) int64, holes: int, the
+    strawberry pixels without depth, which no model sees and the metrics leave out).
 
     size: (width, height) to bring the frame to first (None keeps it)."""
     if size is not None:
         frame = resize_frame(frame, *size)
     cloud, valid = organised_cloud(frame, features)
-    return dict(cloud=cloud, valid=valid, target=strawberry_target(frame, all_fruit))
+    holes = int((strawberry_mask(frame, all_fruit) & (frame.depth == 0)).sum())
+    return dict(cloud=cloud, valid=valid, target=strawberry_target(frame, all_fruit), holes=holes)
 
 
 def rotate_about_z(cloud: np.ndarray, angle: float, features: str) -> np.ndarray:

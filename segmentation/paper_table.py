@@ -106,7 +106,8 @@ class TableConfig:
 class TableEntry:
     """One row: a model trained and measured on one source. metrics: segmentation_metrics of the
     held-out stops; target, probability, valid: (N, H, W) of the held-out samples (for PR curves);
-    colour: (N, H, W, 3) uint8 of the same, for overlays (None without a colour stream)."""
+    colour: (N, H, W, 3) uint8 of the same, for overlays (None without a colour stream); holes: the
+    held-out strawberry pixels without depth (left out of the metrics)."""
 
     source: str
     model: str
@@ -120,6 +121,7 @@ class TableEntry:
     probability: np.ndarray = field(repr=False)
     valid: np.ndarray = field(repr=False)
     colour: Optional[np.ndarray] = field(default=None, repr=False)
+    holes: int = 0
 
     @property
     def paper(self) -> Optional[tuple[float, float, float, float]]:
@@ -194,7 +196,8 @@ def train_and_measure(captured: SourceData, name: str, config: TableConfig, chec
     return TableEntry(source=captured.source.name, model=name, device_model=captured.device_model,
                       paper_row=paper_counterpart(captured.source, captured.device_model),
                       train_frames=len(train_set), test_frames=len(test_set), seconds=seconds, metrics=m,
-                      target=target, probability=prob, valid=valid, colour=colour)
+                      target=target, probability=prob, valid=valid, colour=colour,
+                      holes=sum(int(s.get("holes", 0)) for s in test_set.samples))
 
 
 def paper_table(config: TableConfig = TableConfig(), sources: Sequence[str] = SOURCES,
@@ -240,7 +243,9 @@ def errors(metrics: dict) -> tuple[int, int, int]:
 
 def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
     """One dict per entry: source, model, frames, our Acc %, kappa, mean IoU, AUC, false negatives
-    and false positives (counts, and % of the held-out valid points) and the paper's figures."""
+    and false positives (counts, and % of the held-out valid points), the strawberry pixels without
+    depth (holes) and the false negatives with them counted as missed (% of the same points), and the
+    paper's figures."""
     rows = []
     for e in entries:
         m, p = e.metrics, e.paper
@@ -250,6 +255,7 @@ def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
                          accuracy=100 * m["accuracy"], kappa=m["kappa"], mean_iou=m["mean_iou"], auc=m["auc"],
                          strawberry_iou=float(m["iou"][1]), false_negatives=fn, false_positives=fp,
                          valid_points=points, fn_percent=100.0 * fn / points, fp_percent=100.0 * fp / points,
+                         holes=e.holes, fn_holes_percent=100.0 * (fn + e.holes) / points,
                          train_seconds=e.seconds,
                          paper_accuracy=p[0] if p else None, paper_kappa=p[1] if p else None,
                          paper_mean_iou=p[2] if p else None, paper_auc=p[3] if p else None))
@@ -300,20 +306,22 @@ def format_table(entries: Sequence[TableEntry]) -> str:
     """The segmentation table as Markdown, the paper's figures beside ours. FN, FP: held-out valid points
     of strawberry segmented as background, and of background segmented as strawberry, in % of all
     held-out valid points."""
-    lines = ["| source | model | train / test frames | Acc [%] | κ | mean IoU | AUC | FN [%] | FP [%] | paper row | "
-             "paper Acc [%] | paper κ | paper mean IoU | paper AUC |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| source | model | train / test frames | Acc [%] | κ | mean IoU | AUC | FN [%] | FP [%] | "
+             "FN + holes [%] | paper row | paper Acc [%] | paper κ | paper mean IoU | paper AUC |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table_rows(entries):
         lines.append(f"| {r['source']} | {r['model']} | {r['train_frames']} / {r['test_frames']} | "
                      f"{_num(r['accuracy'])} | {_num(r['kappa'])} | {_num(r['mean_iou'])} | {_num(r['auc'])} | "
-                     f"{_num(r['fn_percent'])} | {_num(r['fp_percent'])} | "
+                     f"{_num(r['fn_percent'])} | {_num(r['fp_percent'])} | {_num(r['fn_holes_percent'])} | "
                      f"{r['paper_row'] or '—'} | {_num(r['paper_accuracy'])} | {_num(r['paper_kappa'])} | "
                      f"{_num(r['paper_mean_iou'])} | {_num(r['paper_auc'])} |")
     notes = [s for s in (ordering(entries, m, "kappa") for m in MODELS) if s]
     notes += [s for s in (error_kinds(entries, m) for m in MODELS) if s]
     legend = ("\nFN, FP: held-out valid points of strawberry segmented as background (false negatives) and "
               "of background segmented as strawberry (false positives), in % of all held-out valid points; "
-              "counts in table.csv.\n")
+              "FN + holes: the false negatives with the strawberry pixels that have no depth counted as missed "
+              "too (the paper does not say how it counted them), in % of the same points; counts in "
+              "table.csv.\n")
     return "\n".join(lines) + "\n" + legend + "".join(f"\n{s}\n" for s in notes)
 
 

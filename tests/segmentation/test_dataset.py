@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -22,7 +23,6 @@ def test_targets_come_from_truth_labels():
 
 
 def test_frames_without_labels_are_refused_with_a_reason():
-    import dataclasses
     frame = dataclasses.replace(berry_scene(32, 24), truth=None)
     with pytest.raises(ValueError, match="no labels"):
         strawberry_target(frame)
@@ -43,6 +43,21 @@ def test_resize_keeps_geometry_and_labels_on_the_grid():
     assert np.allclose(ray_small, ray_big)
     s = make_sample(frame, size=(64, 48))
     assert s["cloud"].shape == (6, 48, 64) and s["target"].shape == (48, 64)
+
+
+def test_sample_counts_the_strawberry_pixels_without_depth():
+    frame = berry_scene(64, 48, seed=2)
+    s = make_sample(frame)
+    assert s["holes"] == 0 and (s["target"] == 1).any()
+    # Take the depth off part of the fruit: those pixels leave the target and are counted as holes.
+    fruit = s["target"] == 1
+    ys, xs = np.nonzero(fruit)
+    cut = np.zeros_like(fruit)
+    cut[ys[: len(ys) // 2], xs[: len(xs) // 2]] = True
+    holed = dataclasses.replace(frame, depth=np.where(cut, 0, frame.depth).astype(frame.depth.dtype))
+    h = make_sample(holed)
+    assert h["holes"] == int(cut.sum()) > 0
+    assert (h["target"][cut] == IGNORE).all() and int((h["target"] == 1).sum()) == int(fruit.sum()) - h["holes"]
 
 
 def test_rotation_about_z_turns_points_and_normals_and_keeps_zeros():

@@ -55,7 +55,13 @@ def test_report_writes_markdown_csv_pr_curves_and_overlays(entries, tmp_path):
         assert int(r["false_positives"]) == int((~target & predicted).sum())
         assert int(r["valid_points"]) == int(e.valid.sum())
         assert float(r["fp_percent"]) == pytest.approx(100 * int(r["false_positives"]) / int(r["valid_points"]), abs=1e-3)
-    assert "| FN [%] | FP [%] |" in md and "CNN3D errs mostly by: truth " in md
+        # Strawberry pixels without depth: none on the noise-free truth, some on the stereo camera's
+        # held-out stop; counted as missed, they join the false negatives.
+        assert (int(r["holes"]) == 0) == (e.source == "truth")
+        assert float(r["fn_holes_percent"]) == pytest.approx(
+            100 * (int(r["false_negatives"]) + int(r["holes"])) / int(r["valid_points"]), abs=1e-3)
+    assert len({r["holes"] for r in rows if r["source"] != "truth"}) == 1     # one count per source
+    assert "| FN [%] | FP [%] | FN + holes [%] |" in md and "CNN3D errs mostly by: truth " in md
     assert cv2.imread(str(tmp_path / "pr_curves.png")) is not None
     overlays = sorted((tmp_path / "overlays").glob("*.png"))
     assert len(overlays) == 6 and cv2.imread(str(overlays[0])).shape == (96, 256, 3)   # colour | overlay, 2x
