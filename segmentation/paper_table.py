@@ -290,16 +290,21 @@ def ordering(entries: Sequence[TableEntry], model: str = "CNN3D", metric: str = 
     return (f"{model} {metric}: paper-sim > ToF > stereo {'holds' if holds else 'does not hold'} ({values}).")
 
 
-def error_kinds(entries: Sequence[TableEntry], model: str = "CNN3D") -> Optional[str]:
+def error_kinds(entries: Sequence[TableEntry], model: str = "CNN3D", holes: bool = False) -> Optional[str]:
     """Which error each source's `model` makes most, false negatives or false positives (the paper:
-    stereo misses fruit, ToF sees fruit that is not there): a sentence, or None without the model."""
+    stereo misses fruit, ToF sees fruit that is not there): a sentence, or None without the model.
+    holes: count the strawberry pixels without depth as false negatives too."""
     parts = []
     for e in entries:
         if e.model == model:
             fn, fp, _ = errors(e.metrics)
+            fn += e.holes if holes else 0
             parts.append(f"{e.source} {'FP > FN' if fp > fn else 'FN > FP' if fn > fp else 'FP = FN'}"
                          f" (FP {fp}, FN {fn} points)")
-    return f"{model} errs mostly by: " + "; ".join(parts) + "." if parts else None
+    if not parts:
+        return None
+    reading = ", the strawberry pixels without depth counted as missed" if holes else ""
+    return f"{model} errs mostly by{reading}: " + "; ".join(parts) + "."
 
 
 def format_table(entries: Sequence[TableEntry]) -> str:
@@ -316,7 +321,7 @@ def format_table(entries: Sequence[TableEntry]) -> str:
                      f"{r['paper_row'] or '—'} | {_num(r['paper_accuracy'])} | {_num(r['paper_kappa'])} | "
                      f"{_num(r['paper_mean_iou'])} | {_num(r['paper_auc'])} |")
     notes = [s for s in (ordering(entries, m, "kappa") for m in MODELS) if s]
-    notes += [s for s in (error_kinds(entries, m) for m in MODELS) if s]
+    notes += [s for s in (error_kinds(entries, m, holes) for m in MODELS for holes in (False, True)) if s]
     legend = ("\nFN, FP: held-out valid points of strawberry segmented as background (false negatives) and "
               "of background segmented as strawberry (false positives), in % of all held-out valid points; "
               "FN + holes: the false negatives with the strawberry pixels that have no depth counted as missed "

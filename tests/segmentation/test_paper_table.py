@@ -62,6 +62,9 @@ def test_report_writes_markdown_csv_pr_curves_and_overlays(entries, tmp_path):
             100 * (int(r["false_negatives"]) + int(r["holes"])) / int(r["valid_points"]), abs=1e-3)
     assert len({r["holes"] for r in rows if r["source"] != "truth"}) == 1     # one count per source
     assert "| FN [%] | FP [%] | FN + holes [%] |" in md and "CNN3D errs mostly by: truth " in md
+    stereo = next(e for e in entries if e.model == "CNN3D" and e.source != "truth")
+    fn, fp = int(rows[3]["false_negatives"]), int(rows[3]["false_positives"])
+    assert f"FP {fp}, FN {fn + stereo.holes} points" in md.split("counted as missed: ")[1]
     assert cv2.imread(str(tmp_path / "pr_curves.png")) is not None
     overlays = sorted((tmp_path / "overlays").glob("*.png"))
     assert len(overlays) == 6 and cv2.imread(str(overlays[0])).shape == (96, 256, 3)   # colour | overlay, 2x
