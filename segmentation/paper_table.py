@@ -310,7 +310,7 @@ def error_kinds(entries: Sequence[TableEntry], model: str = "CNN3D", holes: bool
 def format_table(entries: Sequence[TableEntry]) -> str:
     """The segmentation table as Markdown, the paper's figures beside ours. FN, FP: held-out valid points
     of strawberry segmented as background, and of background segmented as strawberry, in % of all
-    held-out valid points."""
+    held-out valid points; FN + holes: FN with the strawberry pixels without depth, in % of the same."""
     lines = ["| source | model | train / test frames | Acc [%] | κ | mean IoU | AUC | FN [%] | FP [%] | "
              "FN + holes [%] | paper row | paper Acc [%] | paper κ | paper mean IoU | paper AUC |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
