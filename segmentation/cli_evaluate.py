@@ -123,6 +123,10 @@ def run(args: argparse.Namespace) -> int:
           f"{m['mean_iou']:9.3f} {m['auc']:6.3f}")
     print(f"{result.frames} frames, {m['points']} valid points, strawberry IoU {m['iou'][1]:.3f}"
           + (f", grid sizes {sorted(result.grids)}" if len(result.grids) > 1 else ""))
+    c = result.code_metrics
+    print(f"as the paper's evaluation code counts (per frame, then the mean): Acc {100 * c['accuracy']:.2f} %, "
+          f"kappa {c['kappa']:.3f}, IoU {c['iou']:.3f}, AUC {c['auc']:.3f}; strawberry points missed "
+          f"{100 * (1 - c['recall']):.1f} %, background marked {100 * c['fpr']:.2f} %")
     if args.pr_curve:
         with atomic_file(args.pr_curve, inputs, args.overwrite, "--pr-curve") as tmp:
             pr_curve_plot(result.target, result.probability, result.valid, tmp, title=f"{name} on {source}")
@@ -130,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         text = json.dumps(dict(model=name, data=source, frames=result.frames, accuracy=m["accuracy"],
                                kappa=m["kappa"], mean_iou=m["mean_iou"], iou=m["iou"].tolist(), auc=m["auc"],
-                               confusion=m["confusion"].tolist()), indent=2)
+                               confusion=m["confusion"].tolist(), paper_code=result.code_metrics), indent=2)
         write_bytes(args.json, text.encode(), inputs, args.overwrite, "--json")
     return 0
 

@@ -14,15 +14,18 @@ from sensors.frame import RGBDFrame
 from sensors.pictures import write_png
 from segmentation.dataset import strawberry_target
 from segmentation.inference import overlay, segment
-from segmentation.metrics import segmentation_metrics
+from segmentation.metrics import paper_code_metrics, segmentation_metrics
 
 
 @dataclass
 class Evaluation:
-    """metrics: segmentation_metrics over every valid point of every frame; frames: how many; grids:
-    the (H, W) depth grids they came on; target, probability, valid: flat over every point (a PR curve)."""
+    """metrics: segmentation_metrics over every valid point of every frame; code_metrics: the same frames
+    as the paper's evaluation code counts them (paper_code_metrics: per frame, then the mean); frames:
+    how many; grids: the (H, W) depth grids they came on; target, probability, valid: flat over every
+    point (a PR curve)."""
 
     metrics: dict
+    code_metrics: dict
     frames: int
     grids: set = field(default_factory=set)
     target: np.ndarray = field(default=None, repr=False)
@@ -49,4 +52,5 @@ def evaluate_frames(model: nn.Module, frames: Sequence[RGBDFrame], threshold: fl
             write_png(Path(overlays) / f"frame_{i:04d}_overlay.png", overlay(labels, valid, target))
     target, valid, prob = np.concatenate(targets), np.concatenate(valids), np.concatenate(probs)
     metrics = segmentation_metrics(target, np.concatenate(preds), prob, valid)
-    return Evaluation(metrics, len(frames), {f.depth.shape for f in frames}, target, prob, valid)
+    code = paper_code_metrics(targets, probs, valids, threshold)
+    return Evaluation(metrics, code, len(frames), {f.depth.shape for f in frames}, target, prob, valid)

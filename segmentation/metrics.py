@@ -4,8 +4,13 @@ accuracy = (TP + TN) / all; IoU per class = TP / (TP + FP + FN) from the confusi
 every sample, mean IoU = its mean over classes; Cohen's kappa = (p_o - p_e) / (1 - p_e) with p_e from
 the marginals of the same confusion matrix (sklearn.metrics.cohen_kappa_score); AUC = area under the
 precision-recall curve of the strawberry class (average precision, sklearn.metrics.average_precision_score).
+
+`paper_code_metrics` gives the same figures as the paper's published evaluation computes them, per
+cloud and then averaged, so that a table can stand beside the paper's like for like.
 """
 from __future__ import annotations
+
+from typing import Sequence
 
 import numpy as np
 from sklearn import metrics as skm
@@ -56,6 +61,81 @@ def segmentation_metrics(target: np.ndarray, predicted: np.ndarray, probability:
             auc = float(skm.average_precision_score(positives, prob[mask].ravel()))
     return dict(accuracy=float(skm.accuracy_score(t, p)), iou=iou, mean_iou=float(np.nanmean(iou)),
                 kappa=kappa, auc=auc, confusion=confusion, points=int(t.size))
+
+
+# The strawberry probabilities at which the paper's evaluation reads its precision-recall curve.
+PAPER_CODE_THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(9))      # 0.5, 0.55, ..., 0.9
+
+
+def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.ndarray], valid: Sequence[np.ndarray],
+                       threshold: float = 0.5, positive: int = 1) -> dict:
+    """The metrics as the paper's published evaluation code computes them (github.com/lelouedec/
+    PhD_3DPerception, com_elec_agri/test.py and metrics.py), which differ from the standard ones:
+
+    - each cloud is measured on its own points with depth (the code drops points at (0, 0, 0), as the
+      product's invalid points are), and the figures are means over the clouds;
+    - kappa = (p_o − p_e) / (1 − p_e) with p_e = (P·TP + N·TN) / n², P and N the cloud's strawberry
+      and background points: Cohen's p_e takes the predicted marginals, (P·P̂ + N·N̂) / n², where this
+      takes the correct predictions;
+    - IoU: of the strawberry class alone, TP / (TP + FP + FN); the paper's "mean IoU" is its mean over
+      the clouds, not over the classes;
+    - recall TP / (TP + FN) and false-positive rate FP / (FP + TN): the code's "TPS" and "FPS";
+    - AUC: the area, by trapezoids, under the clouds' mean precision against their mean recall at the
+      probabilities PAPER_CODE_THRESHOLDS, with (recall 1, precision 0) and (recall 0, precision 1)
+      added at the ends.
+
+    A point is strawberry where its probability is >= threshold (the code's test). Where a ratio is 0/0
+    in a cloud, kappa and the curve's precision and recall count 0, as the code's small added
+    denominators make them; IoU, recall and false-positive rate leave that cloud out of their mean (the
+    code's mean would be NaN).
+    target, probability, valid: the clouds' class ids, strawberry scores and points with depth, each an
+    (N, H, W) array or a sequence of N per-cloud arrays (clouds may differ in size). Returns dict(accuracy, kappa, iou, recall, fpr, auc: floats, NaN where no cloud gives one; clouds:
+    the clouds with points)."""
+    if not len(target) == len(probability) == len(valid):
+        raise ValueError(f"{len(target)} targets, {len(probability)} probabilities and {len(valid)} masks: give one "
+                         "of each per cloud")
+    clouds = []
+    for i, (t, p, v) in enumerate(zip(target, probability, valid)):
+        t, p, v = np.asarray(t), np.asarray(p, np.float64), np.asarray(v, bool)
+        if not t.shape == p.shape == v.shape or t.ndim < 1:
+            raise ValueError(f"cloud {i}: target {t.shape}, probability {p.shape} and valid {v.shape} differ in shape "
+                             "(give (N, ...) clouds)")
+        if v.any():
+            clouds.append((t[v] == positive, p[v]))
+    if not clouds:
+        raise ValueError("no valid points to evaluate")
+
+    def mean(values: list) -> float:
+        kept = [v for v in values if np.isfinite(v)]
+        return float(np.mean(kept)) if kept else float("nan")
+
+    def ratio(a: float, b: float) -> float:
+        return a / b if b else float("nan")
+
+    def counts(truth: np.ndarray, score: np.ndarray, at: float) -> tuple[int, int, int, int]:
+        predicted = score >= at
+        tp, fp = int((truth & predicted).sum()), int((~truth & predicted).sum())
+        return tp, fp, int((truth & ~predicted).sum()), int((~truth & ~predicted).sum())
+
+    figures: dict[str, list] = {k: [] for k in ("accuracy", "kappa", "iou", "recall", "fpr")}
+    for truth, score in clouds:
+        tp, fp, fn, tn = counts(truth, score, threshold)
+        n, positives, negatives = truth.size, tp + fn, fp + tn
+        expected = (positives * tp + negatives * tn) / n ** 2          # the code's "expected accuracy"
+        figures["accuracy"].append((tp + tn) / n)
+        figures["kappa"].append(((tp + tn) / n - expected) / (1 - expected) if expected < 1 else 0.0)
+        figures["iou"].append(ratio(tp, tp + fp + fn))
+        figures["recall"].append(ratio(tp, tp + fn))
+        figures["fpr"].append(ratio(fp, fp + tn))
+    precision, recall = [0.0], [1.0]
+    for at in PAPER_CODE_THRESHOLDS:
+        c = [counts(truth, score, at) for truth, score in clouds]
+        precision.append(float(np.mean([tp / (tp + fp) if tp + fp else 0.0 for tp, fp, _, _ in c])))
+        recall.append(float(np.mean([tp / (tp + fn) if tp + fn else 0.0 for tp, _, fn, _ in c])))
+    precision.append(1.0)
+    recall.append(0.0)
+    return dict({k: mean(v) for k, v in figures.items()}, auc=float(skm.auc(recall, precision)) + 0.0,
+                clouds=len(clouds))        # + 0.0: no −0.0
 
 
 def format_metrics(m: dict) -> str:

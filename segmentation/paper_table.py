@@ -9,7 +9,9 @@ segmentation.shape_eval), once: the frames become 9-channel samples (points, nor
 training grid size and every model takes the channels it needs from them. The stops are split as the
 paper split its data, the first 80 % of the row for training and the last 20 % held out
 (segmentation.dataset.split_by_stop); each model is trained on the training stops with
-segmentation.train.train and measured on the held-out ones, on the training grid, valid points only.
+segmentation.train.train and measured on the held-out ones, on the training grid, valid points only:
+with the metrics' standard definitions, and as the paper's published evaluation computes them
+(segmentation.metrics.paper_code_metrics), which is how its table's figures were counted.
 A source is a camera URI or `truth`: the noise-free truth depth of emulated://paper (`truth:URI`,
 that of another emulated camera).
 """
@@ -34,7 +36,7 @@ from sensors.pictures import write_png
 from segmentation.cloud import feature_channels
 from segmentation.dataset import SegmentationDataset, make_sample, split_by_stop
 from segmentation.inference import load_model, overlay
-from segmentation.metrics import segmentation_metrics
+from segmentation.metrics import paper_code_metrics, segmentation_metrics
 from segmentation.shape_eval import ShapeSource, paper_counterpart, parse_source, source_stops, stop_positions
 from segmentation.train import TrainConfig, pick_device, predict_dataset, train
 
@@ -105,9 +107,10 @@ class TableConfig:
 @dataclass
 class TableEntry:
     """One row: a model trained and measured on one source. metrics: segmentation_metrics of the
-    held-out stops; target, probability, valid: (N, H, W) of the held-out samples (for PR curves);
-    colour: (N, H, W, 3) uint8 of the same, for overlays (None without a colour stream); holes: the
-    held-out strawberry pixels without depth (left out of the metrics)."""
+    held-out stops; code_metrics: paper_code_metrics of the same; target, probability, valid: (N, H, W)
+    of the held-out samples (for PR curves); colour: (N, H, W, 3) uint8 of the same, for overlays (None
+    without a colour stream); holes: the held-out strawberry pixels without depth (left out of the
+    metrics)."""
 
     source: str
     model: str
@@ -122,6 +125,7 @@ class TableEntry:
     valid: np.ndarray = field(repr=False)
     colour: Optional[np.ndarray] = field(default=None, repr=False)
     holes: int = 0
+    code_metrics: dict = field(default_factory=dict)
 
     @property
     def paper(self) -> Optional[tuple[float, float, float, float]]:
@@ -197,7 +201,8 @@ def train_and_measure(captured: SourceData, name: str, config: TableConfig, chec
                       paper_row=paper_counterpart(captured.source, captured.device_model),
                       train_frames=len(train_set), test_frames=len(test_set), seconds=seconds, metrics=m,
                       target=target, probability=prob, valid=valid, colour=colour,
-                      holes=sum(int(s.get("holes", 0)) for s in test_set.samples))
+                      holes=sum(int(s.get("holes", 0)) for s in test_set.samples),
+                      code_metrics=paper_code_metrics(target, prob, valid, config.threshold))
 
 
 def paper_table(config: TableConfig = TableConfig(), sources: Sequence[str] = SOURCES,
@@ -244,11 +249,12 @@ def errors(metrics: dict) -> tuple[int, int, int]:
 def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
     """One dict per entry: source, model, frames, our Acc %, kappa, mean IoU, AUC, false negatives
     and false positives (counts, and % of the held-out valid points), the strawberry pixels without
-    depth (holes) and the false negatives with them counted as missed (% of the same points), and the
-    paper's figures."""
+    depth (holes) and the false negatives with them counted as missed (% of the same points), the
+    figures as the paper's code counts them (paper_code_*: Acc %, kappa, strawberry IoU, AUC, the share
+    of strawberry points missed and of background points marked, in %), and the paper's figures."""
     rows = []
     for e in entries:
-        m, p = e.metrics, e.paper
+        m, p, c = e.metrics, e.paper, e.code_metrics
         fn, fp, points = errors(m)
         rows.append(dict(source=e.source, device=e.device_model, model=e.model, paper_row=e.paper_row or "",
                          train_frames=e.train_frames, test_frames=e.test_frames,
@@ -257,6 +263,9 @@ def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
                          valid_points=points, fn_percent=100.0 * fn / points, fp_percent=100.0 * fp / points,
                          holes=e.holes, fn_holes_percent=100.0 * (fn + e.holes) / points,
                          train_seconds=e.seconds,
+                         paper_code_accuracy=100 * c["accuracy"], paper_code_kappa=c["kappa"],
+                         paper_code_iou=c["iou"], paper_code_auc=c["auc"],
+                         paper_code_missed_percent=100 * (1 - c["recall"]), paper_code_fpr_percent=100 * c["fpr"],
                          paper_accuracy=p[0] if p else None, paper_kappa=p[1] if p else None,
                          paper_mean_iou=p[2] if p else None, paper_auc=p[3] if p else None))
     return rows
@@ -267,7 +276,8 @@ def format_entry(e: TableEntry) -> str:
     fn, fp, points = errors(m)
     return (f"{e.source:34s} {e.model:10s} Acc {100 * m['accuracy']:6.2f} %  kappa {m['kappa']:.3f}  "
             f"mean IoU {m['mean_iou']:.3f}  AUC {m['auc']:.3f}  FN {100 * fn / points:.2f} %  "
-            f"FP {100 * fp / points:.2f} %  ({e.train_frames} train / {e.test_frames} test frames, {e.seconds:.0f} s)")
+            f"FP {100 * fp / points:.2f} %  (as the paper's code counts: kappa {e.code_metrics['kappa']:.3f}, IoU "
+            f"{e.code_metrics['iou']:.3f}; {e.train_frames} train / {e.test_frames} test frames, {e.seconds:.0f} s)")
 
 
 def _num(v: Optional[float], digits: int = 2) -> str:
@@ -307,10 +317,26 @@ def error_kinds(entries: Sequence[TableEntry], model: str = "CNN3D", holes: bool
     return f"{model} errs mostly by{reading}: " + "; ".join(parts) + "."
 
 
+def error_leaders(entries: Sequence[TableEntry], model: str = "CNN3D") -> Optional[str]:
+    """On which source `model` misses the largest share of the strawberry points, and on which it marks
+    the largest share of the background as strawberry, as the paper's code counts them (1 − its "TPS",
+    and its "FPS"; the paper saw stereo "increasing False Negatives", ToF "increasing False
+    Positives"): a sentence, or None with fewer than two sources."""
+    rows = [(e.source, 1 - e.code_metrics["recall"], e.code_metrics["fpr"]) for e in entries
+            if e.model == model and e.code_metrics and np.isfinite(e.code_metrics["recall"])]
+    if len(rows) < 2:
+        return None
+    missed, marked = max(rows, key=lambda r: r[1]), max(rows, key=lambda r: r[2])
+    return (f"{model}, as the paper's code counts: the most strawberry points missed on {missed[0]} "
+            f"({100 * missed[1]:.1f} % of them), the most background marked as strawberry on {marked[0]} "
+            f"({100 * marked[2]:.2f} % of it).")
+
+
 def format_table(entries: Sequence[TableEntry]) -> str:
-    """The segmentation table as Markdown, the paper's figures beside ours. FN, FP: held-out valid points
-    of strawberry segmented as background, and of background segmented as strawberry, in % of all
-    held-out valid points; FN + holes: FN with the strawberry pixels without depth, in % of the same."""
+    """The segmentation table as Markdown, the paper's figures beside ours, then the same entries as the
+    paper's code counts them (paper_code_metrics). FN, FP: held-out valid points of strawberry segmented
+    as background, and of background segmented as strawberry, in % of all held-out valid points; FN +
+    holes: FN with the strawberry pixels without depth, in % of the same."""
     lines = ["| source | model | train / test frames | Acc [%] | κ | mean IoU | AUC | FN [%] | FP [%] | "
              "FN + holes [%] | paper row | paper Acc [%] | paper κ | paper mean IoU | paper AUC |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -325,9 +351,26 @@ def format_table(entries: Sequence[TableEntry]) -> str:
     legend = ("\nFN, FP: held-out valid points of strawberry segmented as background (false negatives) and "
               "of background segmented as strawberry (false positives), in % of all held-out valid points; "
               "FN + holes: the false negatives with the strawberry pixels that have no depth counted as missed "
-              "too (the paper does not say how it counted them), in % of the same points; counts in "
-              "table.csv.\n")
-    return "\n".join(lines) + "\n" + legend + "".join(f"\n{s}\n" for s in notes)
+              "too (the paper's evaluation code leaves those pixels out, as the figures above do), in % of the "
+              "same points; counts in table.csv.\n")
+    code = ["\n## As the paper's evaluation code counts\n",
+            "Each held-out cloud on its points with depth, then the mean over the clouds; κ with the code's "
+            "expected accuracy (P·TP + N·TN) / n²; IoU of the strawberry class alone (the paper's \"mean "
+            "IoU\"); AUC under the mean precision and recall at probabilities 0.5 to 0.9; missed: strawberry "
+            "points segmented as background, in % of the strawberry points; marked: background points "
+            "segmented as strawberry, in % of the background (segmentation.metrics.paper_code_metrics).\n",
+            "| source | model | Acc [%] | κ | IoU | AUC | missed [%] | marked [%] | paper row | paper Acc [%] | "
+            "paper κ | paper mean IoU | paper AUC |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in table_rows(entries):
+        code.append(f"| {r['source']} | {r['model']} | {_num(r['paper_code_accuracy'])} | "
+                    f"{_num(r['paper_code_kappa'])} | {_num(r['paper_code_iou'])} | {_num(r['paper_code_auc'])} | "
+                    f"{_num(r['paper_code_missed_percent'], 1)} | {_num(r['paper_code_fpr_percent'])} | "
+                    f"{r['paper_row'] or '—'} | {_num(r['paper_accuracy'])} | {_num(r['paper_kappa'])} | "
+                    f"{_num(r['paper_mean_iou'])} | {_num(r['paper_auc'])} |")
+    code_notes = [s for s in (error_leaders(entries, m) for m in MODELS) if s]
+    return ("\n".join(lines) + "\n" + legend + "".join(f"\n{s}\n" for s in notes) + "\n".join(code) + "\n"
+            + "".join(f"\n{s}\n" for s in code_notes))
 
 
 def write_table_csv(entries: Sequence[TableEntry], path: str | Path) -> Path:

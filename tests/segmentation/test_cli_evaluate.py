@@ -23,6 +23,9 @@ def test_evaluate_prints_the_papers_columns_and_writes_pr_curve_overlays_and_jso
     m = json.loads((tmp_path / "m.json").read_text())
     assert 0 <= m["accuracy"] <= 1 and m["frames"] == 2 and len(m["iou"]) == 2
     assert sum(map(sum, m["confusion"])) > 0
+    # The same frames as the paper's evaluation code counts them: one cloud per frame.
+    assert "as the paper's evaluation code counts (per frame, then the mean): Acc " in out
+    assert m["paper_code"]["clouds"] == 2 and 0 <= m["paper_code"]["accuracy"] <= 1
     assert cv2.imread(str(tmp_path / "pr.png")) is not None
     assert len(list((tmp_path / "ov").glob("*_overlay.png"))) == 2
 

@@ -44,7 +44,9 @@ def test_rows_are_paired_with_the_papers_figures_by_sensor_kind(entries):
 def test_report_writes_markdown_csv_pr_curves_and_overlays(entries, tmp_path):
     paths = write_report(entries, tmp_path, TINY, command="berrysense evaluate --paper-table")
     md = (tmp_path / "table.md").read_text()
-    assert md.count("\n| truth |") == 3 and "| 92.11 | 0.62 | 0.42 | 0.62 |" in md
+    ours, as_code = md.split("## As the paper's evaluation code counts")
+    assert ours.count("\n| truth |") == as_code.count("\n| truth |") == 3      # one row per model in each
+    assert ours.count("| 92.11 | 0.62 | 0.42 | 0.62 |") == as_code.count("| 92.11 | 0.62 | 0.42 | 0.62 |") == 1
     rows = list(csv.DictReader((tmp_path / "table.csv").open()))
     assert len(rows) == 6 and {r["model"] for r in rows} == set(MODELS)
     for r, e in zip(rows, entries):
@@ -61,6 +63,16 @@ def test_report_writes_markdown_csv_pr_curves_and_overlays(entries, tmp_path):
         assert float(r["fn_holes_percent"]) == pytest.approx(
             100 * (int(r["false_negatives"]) + int(r["holes"])) / int(r["valid_points"]), abs=1e-3)
     assert len({r["holes"] for r in rows if r["source"] != "truth"}) == 1     # one count per source
+    # As the paper's code counts: with one held-out cloud its means are that cloud's own figures.
+    for r, e in zip(rows, entries):
+        fn, fp, valid = int(r["false_negatives"]), int(r["false_positives"]), int(r["valid_points"])
+        positives = int((e.target[e.valid] == 1).sum())
+        assert float(r["paper_code_iou"]) == pytest.approx(float(r["strawberry_iou"]), abs=1e-4)
+        assert float(r["paper_code_missed_percent"]) == pytest.approx(100 * fn / positives, abs=1e-3)
+        assert float(r["paper_code_fpr_percent"]) == pytest.approx(100 * fp / (valid - positives), abs=1e-3)
+        assert float(r["paper_code_accuracy"]) == pytest.approx(float(r["accuracy"]), abs=1e-3)
+    assert "| missed [%] | marked [%] |" in as_code
+    assert "CNN3D, as the paper's code counts: the most strawberry points missed on " in md
     assert "| FN [%] | FP [%] | FN + holes [%] |" in md and "CNN3D errs mostly by: truth " in md
     stereo = next(e for e in entries if e.model == "CNN3D" and e.source != "truth")
     fn, fp = int(rows[3]["false_negatives"]), int(rows[3]["false_positives"])
