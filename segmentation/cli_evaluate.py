@@ -53,6 +53,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--batch-size", type=COUNT, default=2)
     t.add_argument("--lr", type=POSITIVE, default=1e-3, help="Adam learning rate")
     t.add_argument("--points", type=COUNT, default=4096, help="points per cloud PointNet++ trains on (default 4096)")
+    t.add_argument("--class-weight", type=NON_NEGATIVE, default=0.0, metavar="W",
+                   help="strawberry cross-entropy weight (default 0: from the strawberry fraction; the paper's "
+                        "published training code: 16)")
     t.add_argument("--ripe-only", action="store_true",
                    help="only ripe berries are targets (default: every berry, as 3D shape cannot tell ripeness)")
     t.add_argument("--models", default="CNN3D,CNN3D_C,PointNet++", help="comma-separated subset of the models")
@@ -70,6 +73,7 @@ def run_paper_table(args: argparse.Namespace) -> int:
     config = TableConfig(seed=args.seed, start=args.start, step=args.stop_step, stops=args.stops,
                          train_fraction=args.train_fraction, size=args.size, width=args.width,
                          epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, points=args.points,
+                         class_weight=args.class_weight,
                          models=tuple(m.strip() for m in args.models.split(",") if m.strip()),
                          device=args.device, threshold=args.threshold,
                          all_fruit=not args.ripe_only)
@@ -93,6 +97,7 @@ def _command(args: argparse.Namespace) -> str:
             f"--stops {args.stops} --start {args.start} --stop-step {args.stop_step} "
             f"--size {args.size[0]}x{args.size[1]} --width {args.width} --epochs {args.epochs} "
             f"--batch-size {args.batch_size} --points {args.points} --models {shlex.quote(args.models)}"
+            + (f" --class-weight {args.class_weight:g}" if args.class_weight else "")
             + (" --ripe-only" if args.ripe_only else ""))
 
 

@@ -71,8 +71,8 @@ class TableConfig:
     """seed: farm row; start, step (m) and stops: where every source is captured (the shape table's
     stops); train_fraction: share of the stops trained on (the rest, the far end of the row, held out);
     size: (width, height) grid the clouds are brought to; width: CNN3D channel multiplier; epochs,
-    batch_size, lr: training; points: points per cloud PointNet++ trains on (it is evaluated on all
-    valid points); all_fruit: unripe berries are strawberries too (False: ripe ones only); models: names from MODELS; overlays: held-out frames drawn per source and model;
+    batch_size, lr, class_weight: training (segmentation.train.TrainConfig); points: points per cloud
+    PointNet++ trains on (it is evaluated on all valid points); all_fruit: unripe berries are strawberries too (False: ripe ones only); models: names from MODELS; overlays: held-out frames drawn per source and model;
     device: "auto", "cpu" or "cuda"; threshold: strawberry probability threshold."""
 
     seed: int = 0
@@ -86,6 +86,7 @@ class TableConfig:
     batch_size: int = 2
     lr: float = 1e-3
     points: int = 4096
+    class_weight: float = 0.0     # 0: from the strawberry fraction (TrainConfig)
     all_fruit: bool = True        # 3D shape cannot tell ripe from unripe fruit: every berry is a target
     models: tuple[str, ...] = tuple(MODELS)
     overlays: int = 2
@@ -184,7 +185,8 @@ def train_and_measure(captured: SourceData, name: str, config: TableConfig, chec
     train_set, test_set = split_by_stop(with_features(captured.data, features), config.train_fraction)
     tc = TrainConfig(model=kind, features=features, width=config.width, size=config.size,
                      all_fruit=config.all_fruit, epochs=config.epochs, batch_size=config.batch_size,
-                     lr=config.lr, seed=config.seed, device=config.device, points=config.points)
+                     lr=config.lr, seed=config.seed, device=config.device, points=config.points,
+                     class_weight=config.class_weight)
     path = checkpoints / f"{slug(captured.source.name)}_{slug(name)}.pt"
     t0 = time.perf_counter()
     train(train_set, tc, path, progress=progress)
@@ -440,7 +442,8 @@ def write_report(entries: Sequence[TableEntry], out: str | Path, config: TableCo
     head += [f"Farm seed {config.seed}, {config.stops} stops from {config.start} m every {config.step} m; "
              f"first {round(100 * config.train_fraction)} % of the stops trained on, the rest held out. "
              f"Grid {config.size[0]}x{config.size[1]}, CNN3D width {config.width}, {config.epochs} epochs, "
-             f"batch {config.batch_size}, PointNet++ trained on {config.points} points per cloud."
+             f"batch {config.batch_size}, PointNet++ trained on {config.points} points per cloud; strawberry "
+             f"loss weight {f'{config.class_weight:g}' if config.class_weight else 'from the strawberry fraction'}."
              + (f" Wall time {seconds / 60:.1f} min." if seconds is not None else ""), ""]
     md = out / "table.md"
     md.write_text("\n".join(head) + "\n" + format_table(entries))

@@ -34,7 +34,10 @@ from segmentation.models import MODELS, build_model
 class TrainConfig:
     """model: "cnn3d" | "pointnet2" | "segnet". features: the input (segmentation.cloud.FEATURES).
     width, decoder: CNN3D's (width also SegNet's). size: (width, height) of the grid samples are
-    brought to. lr: Adam's learning rate. device: "auto" (GPU if present), "cpu" or "cuda"."""
+    brought to. lr: Adam's learning rate. device: "auto" (GPU if present), "cpu" or "cuda".
+    class_weight: the strawberry class's cross-entropy weight (background 1); 0 takes (1 − p) / p from
+    the training samples' strawberry fraction p, as the paper's text describes it (its published
+    training code uses a fixed 16)."""
 
     model: str = "cnn3d"
     features: str = "pts+norm"
@@ -48,6 +51,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "auto"
     points: int = 8192          # points per cloud for PointNet++ training
+    class_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -64,6 +68,10 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"training setting {name}={value!r} must be a whole number, 1 or more")
+        weight = self.class_weight
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not (math.isfinite(weight) and weight >= 0):
+            raise ValueError(f"training setting class_weight={weight!r} must be 0 (from the strawberry fraction) or a "
+                             "positive number")
         if self.size is not None:
             size = tuple(self.size)
             if len(size) != 2 or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 16 for v in size):
@@ -81,6 +89,14 @@ class TrainConfig:
     def model_config(self) -> dict:
         return dict(in_channels=feature_channels(self.features), num_classes=2, width=self.width,
                     decoder=self.decoder)
+
+
+def loss_weights(train_set: SegmentationDataset, config: TrainConfig) -> torch.Tensor:
+    """Cross-entropy weights (background, strawberry): config.class_weight, or where it is 0 the
+    training set's own (SegmentationDataset.class_weights)."""
+    if config.class_weight:
+        return torch.tensor([1.0, float(config.class_weight)], dtype=torch.float32)
+    return train_set.class_weights()
 
 
 def pick_device(name: str = "auto") -> torch.device:
@@ -185,7 +201,7 @@ def train(train_set: SegmentationDataset, config: TrainConfig, out: str | Path,
         raise ValueError(f"the dataset holds {train_set.features!r} features but the model takes "
                          f"{config.features!r}; build the dataset with the same features")
     model, optimizer = _model_and_optimizer(config, device, state, world)
-    criterion = nn.CrossEntropyLoss(weight=train_set.class_weights().to(device), ignore_index=IGNORE)
+    criterion = nn.CrossEntropyLoss(weight=loss_weights(train_set, config).to(device), ignore_index=IGNORE)
     sampler = DistributedSampler(train_set, num_replicas=world, rank=rank, seed=config.seed) \
         if world > 1 else None
     generator = torch.Generator().manual_seed(config.seed)

@@ -9,7 +9,7 @@ import torch.multiprocessing as mp
 from tests.segmentation.scenes import berry_scene
 from segmentation.dataset import from_frames, split_by_stop
 from segmentation.inference import load_model
-from segmentation.train import TrainConfig, train
+from segmentation.train import TrainConfig, loss_weights, pick_device, predict_dataset, train
 
 CONFIG = dict(width=0.125, size=None, batch_size=4, lr=2e-3)
 
@@ -43,6 +43,22 @@ def test_training_resumes_from_its_checkpoint(split, tmp_path):
     state = torch.load(out, weights_only=False)
     assert state["epoch"] == 3 and state["optimizer"] is not None
     assert state["train_config"]["features"] == "pts+norm" and state["kind"] == "cnn3d"
+
+
+def test_the_strawberry_weight_is_the_fractions_unless_given_and_leans_the_model_its_way(split, tmp_path):
+    train_set, test_set = split
+    assert torch.equal(loss_weights(train_set, TrainConfig(**CONFIG)), train_set.class_weights())
+    assert loss_weights(train_set, TrainConfig(class_weight=16, **CONFIG)).tolist() == [1.0, 16.0]
+    marked = {}
+    for weight in (1.0, 100.0):
+        out = tmp_path / f"w{weight:g}.pt"
+        train(train_set, TrainConfig(epochs=4, class_weight=weight, **CONFIG), out, progress=False)
+        _, prob, valid = predict_dataset(load_model(out), test_set, pick_device("cpu"))
+        marked[weight] = float((prob[valid] > 0.5).mean())
+    assert marked[100.0] > marked[1.0]          # a heavier strawberry loss marks more points strawberry
+    for bad in (-1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="class_weight"):
+            TrainConfig(class_weight=bad)
 
 
 def test_features_must_match_the_dataset(split, tmp_path):
