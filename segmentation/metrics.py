@@ -89,7 +89,8 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
     denominators make them; IoU, recall and false-positive rate leave that cloud out of their mean (the
     code's mean would be NaN).
     target, probability, valid: the clouds' class ids, strawberry scores and points with depth, each an
-    (N, H, W) array or a sequence of N per-cloud arrays (clouds may differ in size). Returns dict(accuracy, kappa, iou, recall, fpr, auc: floats, NaN where no cloud gives one; clouds:
+    (N, H, W) array or a sequence of N per-cloud arrays (clouds may differ in size).
+    Returns dict(accuracy, kappa, iou, recall, fpr, auc: floats, NaN where no cloud gives one; clouds:
     the clouds with points)."""
     if not len(target) == len(probability) == len(valid):
         raise ValueError(f"{len(target)} targets, {len(probability)} probabilities and {len(valid)} masks: give one "

@@ -72,8 +72,9 @@ class TableConfig:
     stops); train_fraction: share of the stops trained on (the rest, the far end of the row, held out);
     size: (width, height) grid the clouds are brought to; width: CNN3D channel multiplier; epochs,
     batch_size, lr, class_weight: training (segmentation.train.TrainConfig); points: points per cloud
-    PointNet++ trains on (it is evaluated on all valid points); all_fruit: unripe berries are strawberries too (False: ripe ones only); models: names from MODELS; overlays: held-out frames drawn per source and model;
-    device: "auto", "cpu" or "cuda"; threshold: strawberry probability threshold."""
+    PointNet++ trains on (it is evaluated on all valid points); all_fruit: unripe berries are
+    strawberries too (False: ripe ones only); models: names from MODELS; overlays: held-out frames drawn
+    per source and model; device: "auto", "cpu" or "cuda"; threshold: strawberry probability threshold."""
 
     seed: int = 0
     start: float = 1.0

@@ -69,7 +69,8 @@ class TrainConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"training setting {name}={value!r} must be a whole number, 1 or more")
         weight = self.class_weight
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not (math.isfinite(weight) and weight >= 0):
+        number = isinstance(weight, (int, float)) and not isinstance(weight, bool) and math.isfinite(weight)
+        if not (number and weight >= 0):
             raise ValueError(f"training setting class_weight={weight!r} must be 0 (from the strawberry fraction) or a "
                              "positive number")
         if self.size is not None:
