@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sensors.arguments import COUNT, POSITIVE
+from sensors.arguments import COUNT, NON_NEGATIVE, POSITIVE
 from sensors.uri import parse_int
 
 
@@ -17,6 +17,13 @@ def parse_size(text: str) -> tuple[int, int]:
     if w < 16 or h < 16:
         raise argparse.ArgumentTypeError(f"size {text!r} is too small; CNN3D pools 4 times (use >= 16x16)")
     return w, h
+
+
+def add_class_weight_option(group: argparse._ArgumentGroup) -> None:
+    """--class-weight W: the strawberry class's cross-entropy weight (segmentation.train.TrainConfig)."""
+    group.add_argument("--class-weight", type=NON_NEGATIVE, default=None, metavar="W",
+                       help="strawberry cross-entropy weight (default: from the strawberry fraction; the paper's "
+                            "published training code uses 16)")
 
 
 def add_source_options(parser: argparse.ArgumentParser, frames_default: int = 10) -> None:

@@ -15,7 +15,8 @@ import json
 import shlex
 import time
 
-from segmentation.cli_common import add_source_options, check_distinct, check_source, parse_size
+from segmentation.cli_common import (add_class_weight_option, add_source_options, check_distinct, check_source,
+                                     parse_size)
 from segmentation.stops import camera_and_platform
 from sensors.arguments import COUNT, FRACTION, NON_NEGATIVE, POSITIVE, SEED, SHARE
 from sensors.outputs import atomic_file, check_output, check_output_folder, input_paths, staged_folder, write_bytes
@@ -53,9 +54,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--batch-size", type=COUNT, default=2)
     t.add_argument("--lr", type=POSITIVE, default=1e-3, help="Adam learning rate")
     t.add_argument("--points", type=COUNT, default=4096, help="points per cloud PointNet++ trains on (default 4096)")
-    t.add_argument("--class-weight", type=NON_NEGATIVE, default=0.0, metavar="W",
-                   help="strawberry cross-entropy weight (default 0: from the strawberry fraction; the paper's "
-                        "published training code: 16)")
+    add_class_weight_option(t)
     t.add_argument("--ripe-only", action="store_true",
                    help="only ripe berries are targets (default: every berry, as 3D shape cannot tell ripeness)")
     t.add_argument("--models", default="CNN3D,CNN3D_C,PointNet++", help="comma-separated subset of the models")
@@ -73,7 +72,7 @@ def run_paper_table(args: argparse.Namespace) -> int:
     config = TableConfig(seed=args.seed, start=args.start, step=args.stop_step, stops=args.stops,
                          train_fraction=args.train_fraction, size=args.size, width=args.width,
                          epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, points=args.points,
-                         class_weight=args.class_weight,
+                         class_weight=args.class_weight or 0.0,
                          models=tuple(m.strip() for m in args.models.split(",") if m.strip()),
                          device=args.device, threshold=args.threshold,
                          all_fruit=not args.ripe_only)
@@ -128,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
           f"{m['mean_iou']:9.3f} {m['auc']:6.3f}")
     print(f"{result.frames} frames, {m['points']} valid points, strawberry IoU {m['iou'][1]:.3f}"
           + (f", grid sizes {sorted(result.grids)}" if len(result.grids) > 1 else ""))
-    c = result.code_metrics
+    c = result.paper_code
     print(f"as the paper's evaluation code counts (per frame, then the mean): Acc {100 * c['accuracy']:.2f} %, "
           f"kappa {c['kappa']:.3f}, IoU {c['iou']:.3f}, AUC {c['auc']:.3f}; strawberry points missed "
           f"{100 * (1 - c['recall']):.1f} %, background marked {100 * c['fpr']:.2f} %")
@@ -139,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         text = json.dumps(dict(model=name, data=source, frames=result.frames, accuracy=m["accuracy"],
                                kappa=m["kappa"], mean_iou=m["mean_iou"], iou=m["iou"].tolist(), auc=m["auc"],
-                               confusion=m["confusion"].tolist(), paper_code=result.code_metrics), indent=2)
+                               confusion=m["confusion"].tolist(), paper_code=result.paper_code), indent=2)
         write_bytes(args.json, text.encode(), inputs, args.overwrite, "--json")
     return 0
 

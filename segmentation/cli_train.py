@@ -11,9 +11,9 @@ import os
 import sys
 from pathlib import Path
 
-from segmentation.cli_common import add_source_options, check_source, parse_size
+from segmentation.cli_common import add_class_weight_option, add_source_options, check_source, parse_size
 from segmentation.stops import camera_and_platform
-from sensors.arguments import COUNT, NON_NEGATIVE, POSITIVE, SEED, SHARE
+from sensors.arguments import COUNT, POSITIVE, SEED, SHARE
 from sensors.outputs import check_output, input_paths
 from sensors.signals import exit_status, stop_reason
 
@@ -38,9 +38,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     m.add_argument("--seed", type=SEED, default=0)
     m.add_argument("--device", default="auto", help="auto (GPU when present), cpu, cuda or cuda:N")
     m.add_argument("--points", type=COUNT, default=8192, help="points per cloud when training PointNet++")
-    m.add_argument("--class-weight", type=NON_NEGATIVE, default=0.0, metavar="W",
-                   help="strawberry cross-entropy weight (default 0: from the strawberry fraction; the paper's "
-                        "published training code: 16)")
+    add_class_weight_option(m)
     m.add_argument("--train-fraction", type=SHARE, default=0.8, help="share of stops for training, 0..1")
     m.add_argument("--out", default="cnn3d.pt", help="checkpoint to write after every epoch")
     m.add_argument("--resume", action="store_true", help="continue from --out when it exists")
@@ -97,7 +95,9 @@ def _config(args: argparse.Namespace):
     if args.model is not None:
         given["model"] = args.model
     rest = dict(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, device=args.device,
-                points=args.points, class_weight=args.class_weight)
+                points=args.points)
+    if args.class_weight is not None:            # else the default, or (resuming) the checkpoint's
+        rest["class_weight"] = args.class_weight
     if args.resume and Path(args.out).exists():
         state = load_checkpoint(args.out)
         check_resumable(state, TrainConfig.from_checkpoint(state, **given), args.out)

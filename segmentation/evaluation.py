@@ -19,13 +19,13 @@ from segmentation.metrics import paper_code_metrics, segmentation_metrics
 
 @dataclass
 class Evaluation:
-    """metrics: segmentation_metrics over every valid point of every frame; code_metrics: the same frames
+    """metrics: segmentation_metrics over every valid point of every frame; paper_code: the same frames
     as the paper's evaluation code counts them (paper_code_metrics: per frame, then the mean); frames:
     how many; grids: the (H, W) depth grids they came on; target, probability, valid: flat over every
     point (a PR curve)."""
 
     metrics: dict
-    code_metrics: dict
+    paper_code: dict
     frames: int
     grids: set = field(default_factory=set)
     target: np.ndarray = field(default=None, repr=False)

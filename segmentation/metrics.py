@@ -74,20 +74,22 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
 
     - each cloud is measured on its own points with depth (the code drops points at (0, 0, 0), as the
       product's invalid points are), and the figures are means over the clouds;
-    - kappa = (p_o − p_e) / (1 − p_e) with p_e = (P·TP + N·TN) / n², P and N the cloud's strawberry
-      and background points: Cohen's p_e takes the predicted marginals, (P·P̂ + N·N̂) / n², where this
-      takes the correct predictions;
+    - kappa = (p_o − p_e) / (1 − p_e + 5·10⁻⁶) with p_e = (P·TP + N·TN) / n², P and N the cloud's
+      strawberry and background points: Cohen's p_e takes the predicted marginals, (P·P̂ + N·N̂) / n²,
+      where this takes the correct predictions;
     - IoU: of the strawberry class alone, TP / (TP + FP + FN); the paper's "mean IoU" is its mean over
       the clouds, not over the classes;
-    - recall TP / (TP + FN) and false-positive rate FP / (FP + TN): the code's "TPS" and "FPS";
+    - recall TP / (TP + FN) and false-positive rate FP / (FP + TN): the code's "TPS" and "FPS" (which
+      it prints only after its threshold sweep, at the last, 0.9; here at `threshold`, as the rest);
     - AUC: the area, by trapezoids, under the clouds' mean precision against their mean recall at the
       probabilities PAPER_CODE_THRESHOLDS, with (recall 1, precision 0) and (recall 0, precision 1)
       added at the ends.
 
-    A point is strawberry where its probability is >= threshold (the code's test). Where a ratio is 0/0
-    in a cloud, kappa and the curve's precision and recall count 0, as the code's small added
-    denominators make them; IoU, recall and false-positive rate leave that cloud out of their mean (the
-    code's mean would be NaN).
+    A point is strawberry where its probability is >= threshold. The code tests the network's raw
+    strawberry output there (its CNN3D ends without a softmax, though the variable is named so); this
+    tests the softmax probability, as every other metric here does. Where a ratio is 0/0 in a cloud,
+    the curve's precision and recall count 0, as the code's small added denominators make them; IoU,
+    recall and false-positive rate leave that cloud out of their mean (the code's mean would be NaN).
     target, probability, valid: the clouds' class ids, strawberry scores and points with depth, each an
     (N, H, W) array or a sequence of N per-cloud arrays (clouds may differ in size).
     Returns dict(accuracy, kappa, iou, recall, fpr, auc: floats, NaN where no cloud gives one; clouds:
@@ -106,7 +108,7 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
     if not clouds:
         raise ValueError("no valid points to evaluate")
 
-    def mean(values: list) -> float:
+    def nanmean(values: list) -> float:
         kept = [v for v in values if np.isfinite(v)]
         return float(np.mean(kept)) if kept else float("nan")
 
@@ -124,7 +126,7 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
         n, positives, negatives = truth.size, tp + fn, fp + tn
         expected = (positives * tp + negatives * tn) / n ** 2          # the code's "expected accuracy"
         figures["accuracy"].append((tp + tn) / n)
-        figures["kappa"].append(((tp + tn) / n - expected) / (1 - expected) if expected < 1 else 0.0)
+        figures["kappa"].append(((tp + tn) / n - expected) / (1 - expected + 5e-6))      # the code's 5e-6
         figures["iou"].append(ratio(tp, tp + fp + fn))
         figures["recall"].append(ratio(tp, tp + fn))
         figures["fpr"].append(ratio(fp, fp + tn))
@@ -135,7 +137,7 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
         recall.append(float(np.mean([tp / (tp + fn) if tp + fn else 0.0 for tp, _, fn, _ in c])))
     precision.append(1.0)
     recall.append(0.0)
-    return dict({k: mean(v) for k, v in figures.items()}, auc=float(skm.auc(recall, precision)) + 0.0,
+    return dict({k: nanmean(v) for k, v in figures.items()}, auc=float(skm.auc(recall, precision)) + 0.0,
                 clouds=len(clouds))        # + 0.0: no −0.0
 
 

@@ -109,7 +109,7 @@ class TableConfig:
 @dataclass
 class TableEntry:
     """One row: a model trained and measured on one source. metrics: segmentation_metrics of the
-    held-out stops; code_metrics: paper_code_metrics of the same; target, probability, valid: (N, H, W)
+    held-out stops; paper_code: paper_code_metrics of the same; target, probability, valid: (N, H, W)
     of the held-out samples (for PR curves); colour: (N, H, W, 3) uint8 of the same, for overlays (None
     without a colour stream); holes: the held-out strawberry pixels without depth (left out of the
     metrics)."""
@@ -125,9 +125,9 @@ class TableEntry:
     target: np.ndarray = field(repr=False)
     probability: np.ndarray = field(repr=False)
     valid: np.ndarray = field(repr=False)
+    paper_code: dict
     colour: Optional[np.ndarray] = field(default=None, repr=False)
     holes: int = 0
-    code_metrics: dict = field(default_factory=dict)
 
     @property
     def paper(self) -> Optional[tuple[float, float, float, float]]:
@@ -205,7 +205,7 @@ def train_and_measure(captured: SourceData, name: str, config: TableConfig, chec
                       train_frames=len(train_set), test_frames=len(test_set), seconds=seconds, metrics=m,
                       target=target, probability=prob, valid=valid, colour=colour,
                       holes=sum(int(s.get("holes", 0)) for s in test_set.samples),
-                      code_metrics=paper_code_metrics(target, prob, valid, config.threshold))
+                      paper_code=paper_code_metrics(target, prob, valid, config.threshold))
 
 
 def paper_table(config: TableConfig = TableConfig(), sources: Sequence[str] = SOURCES,
@@ -257,7 +257,7 @@ def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
     of strawberry points missed and of background points marked, in %), and the paper's figures."""
     rows = []
     for e in entries:
-        m, p, c = e.metrics, e.paper, e.code_metrics
+        m, p, c = e.metrics, e.paper, e.paper_code
         fn, fp, points = errors(m)
         rows.append(dict(source=e.source, device=e.device_model, model=e.model, paper_row=e.paper_row or "",
                          train_frames=e.train_frames, test_frames=e.test_frames,
@@ -268,7 +268,7 @@ def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
                          train_seconds=e.seconds,
                          paper_code_accuracy=100 * c["accuracy"], paper_code_kappa=c["kappa"],
                          paper_code_iou=c["iou"], paper_code_auc=c["auc"],
-                         paper_code_missed_percent=100 * (1 - c["recall"]), paper_code_fpr_percent=100 * c["fpr"],
+                         paper_code_missed_percent=100 * (1 - c["recall"]), paper_code_marked_percent=100 * c["fpr"],
                          paper_accuracy=p[0] if p else None, paper_kappa=p[1] if p else None,
                          paper_mean_iou=p[2] if p else None, paper_auc=p[3] if p else None))
     return rows
@@ -279,12 +279,18 @@ def format_entry(e: TableEntry) -> str:
     fn, fp, points = errors(m)
     return (f"{e.source:34s} {e.model:10s} Acc {100 * m['accuracy']:6.2f} %  kappa {m['kappa']:.3f}  "
             f"mean IoU {m['mean_iou']:.3f}  AUC {m['auc']:.3f}  FN {100 * fn / points:.2f} %  "
-            f"FP {100 * fp / points:.2f} %  (as the paper's code counts: kappa {e.code_metrics['kappa']:.3f}, IoU "
-            f"{e.code_metrics['iou']:.3f}; {e.train_frames} train / {e.test_frames} test frames, {e.seconds:.0f} s)")
+            f"FP {100 * fp / points:.2f} %  (as the paper's code counts: kappa {e.paper_code['kappa']:.3f}, IoU "
+            f"{e.paper_code['iou']:.3f}; {e.train_frames} train / {e.test_frames} test frames, {e.seconds:.0f} s)")
 
 
 def _num(v: Optional[float], digits: int = 2) -> str:
     return "—" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{v:.{digits}f}"
+
+
+def _paper_cells(row: dict) -> str:
+    """The paper's row name and its four figures, as Markdown cells."""
+    return " | ".join([row["paper_row"] or "—"] + [_num(row[k]) for k in ("paper_accuracy", "paper_kappa",
+                                                                          "paper_mean_iou", "paper_auc")])
 
 
 def ordering(entries: Sequence[TableEntry], model: str = "CNN3D", metric: str = "kappa") -> Optional[str]:
@@ -325,8 +331,8 @@ def error_leaders(entries: Sequence[TableEntry], model: str = "CNN3D") -> Option
     the largest share of the background as strawberry, as the paper's code counts them (1 − its "TPS",
     and its "FPS"; the paper saw stereo "increasing False Negatives", ToF "increasing False
     Positives"): a sentence, or None with fewer than two sources."""
-    rows = [(e.source, 1 - e.code_metrics["recall"], e.code_metrics["fpr"]) for e in entries
-            if e.model == model and e.code_metrics and np.isfinite(e.code_metrics["recall"])]
+    rows = [(e.source, 1 - e.paper_code["recall"], e.paper_code["fpr"]) for e in entries
+            if e.model == model and np.isfinite(e.paper_code["recall"])]
     if len(rows) < 2:
         return None
     missed, marked = max(rows, key=lambda r: r[1]), max(rows, key=lambda r: r[2])
@@ -347,8 +353,7 @@ def format_table(entries: Sequence[TableEntry]) -> str:
         lines.append(f"| {r['source']} | {r['model']} | {r['train_frames']} / {r['test_frames']} | "
                      f"{_num(r['accuracy'])} | {_num(r['kappa'])} | {_num(r['mean_iou'])} | {_num(r['auc'])} | "
                      f"{_num(r['fn_percent'])} | {_num(r['fp_percent'])} | {_num(r['fn_holes_percent'])} | "
-                     f"{r['paper_row'] or '—'} | {_num(r['paper_accuracy'])} | {_num(r['paper_kappa'])} | "
-                     f"{_num(r['paper_mean_iou'])} | {_num(r['paper_auc'])} |")
+                     f"{_paper_cells(r)} |")
     notes = [s for s in (ordering(entries, m, "kappa") for m in MODELS) if s]
     notes += [s for s in (error_kinds(entries, m, holes) for m in MODELS for holes in (False, True)) if s]
     legend = ("\nFN, FP: held-out valid points of strawberry segmented as background (false negatives) and "
@@ -368,9 +373,8 @@ def format_table(entries: Sequence[TableEntry]) -> str:
     for r in table_rows(entries):
         code.append(f"| {r['source']} | {r['model']} | {_num(r['paper_code_accuracy'])} | "
                     f"{_num(r['paper_code_kappa'])} | {_num(r['paper_code_iou'])} | {_num(r['paper_code_auc'])} | "
-                    f"{_num(r['paper_code_missed_percent'], 1)} | {_num(r['paper_code_fpr_percent'])} | "
-                    f"{r['paper_row'] or '—'} | {_num(r['paper_accuracy'])} | {_num(r['paper_kappa'])} | "
-                    f"{_num(r['paper_mean_iou'])} | {_num(r['paper_auc'])} |")
+                    f"{_num(r['paper_code_missed_percent'], 1)} | {_num(r['paper_code_marked_percent'])} | "
+                    f"{_paper_cells(r)} |")
     code_notes = [s for s in (error_leaders(entries, m) for m in MODELS) if s]
     return ("\n".join(lines) + "\n" + legend + "".join(f"\n{s}\n" for s in notes) + "\n".join(code) + "\n"
             + "".join(f"\n{s}\n" for s in code_notes))

@@ -11,7 +11,7 @@ CAMERA = "emulated://paper?seed=3&row=3&depth=64x48&at=0.5"
 def test_train_command_on_an_emulated_camera_writes_a_resumable_checkpoint(tmp_path, capsys):
     out = tmp_path / "m.pt"
     args = ["train", "--camera", CAMERA, "--frames", "3", "--step", "0.3", "--width", "0.0625",
-            "--size", "64x48", "--epochs", "1", "--batch-size", "2", "--out", str(out)]
+            "--size", "64x48", "--epochs", "1", "--batch-size", "2", "--class-weight", "16", "--out", str(out)]
     assert main(args) == 0
     assert "wrote" in capsys.readouterr().out
     slim = tmp_path / "slim.pt"
@@ -19,6 +19,7 @@ def test_train_command_on_an_emulated_camera_writes_a_resumable_checkpoint(tmp_p
     state = torch.load(out, weights_only=False)
     assert state["epoch"] == 2 and len(state["history"]) == 2
     assert state["train_config"]["size"] == (64, 48) and state["model_config"]["width"] == 0.0625
+    assert state["train_config"]["class_weight"] == 16          # resumed without the flag: the checkpoint's
     # the shipping copy: no optimiser, half the weight bytes, same predictions to float16 precision
     assert slim.stat().st_size < out.stat().st_size / 2
     frame = berry_scene(64, 48, seed=5)

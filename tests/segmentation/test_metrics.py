@@ -64,8 +64,8 @@ def test_paper_code_metrics_average_over_clouds_with_the_codes_kappa_and_strawbe
     valid = np.array([[True] * 10, [True] * 4 + [False] * 2 + [False] * 4])
     m = paper_code_metrics(target, prob, valid)
     # The code's kappa: p_e from the correct predictions, (P·TP + N·TN) / n²; not Cohen's.
-    kappa0 = (0.7 - (3 * 2 + 7 * 5) / 100) / (1 - (3 * 2 + 7 * 5) / 100)
-    kappa1 = (0.75 - (2 * 1 + 2 * 2) / 16) / (1 - (2 * 1 + 2 * 2) / 16)
+    kappa0 = (0.7 - (3 * 2 + 7 * 5) / 100) / (1 - (3 * 2 + 7 * 5) / 100 + 5e-6)     # the code's 5e-6 too
+    kappa1 = (0.75 - (2 * 1 + 2 * 2) / 16) / (1 - (2 * 1 + 2 * 2) / 16 + 5e-6)
     assert m["kappa"] == pytest.approx((kappa0 + kappa1) / 2)
     assert paper_code_metrics(target[:1], prob[:1], valid[:1])["kappa"] == pytest.approx(kappa0)
     cohen0 = segmentation_metrics(target[0], (prob[0] >= 0.5).astype(int))["kappa"]
@@ -86,6 +86,10 @@ def test_paper_code_auc_is_the_trapezoids_under_the_mean_curve_with_its_two_ends
     # and 0.9 (nothing predicted counts 0); (0, 1). Only the step from (1, 1) to (0, 0) has width.
     assert m["auc"] == pytest.approx(0.5)
     assert m["recall"] == 1.0 and m["fpr"] == 1.0 and m["iou"] == 0.5
+    # Recall 1/2 from 0.5 on (precision 1/2 up to 0.6, then 1): the curve's first end adds the trapezoid
+    # from (1, 0) to (0.5, 0.5), 0.125, to the 0.5 under precision 1.
+    half = paper_code_metrics(np.array([[1, 1, 0, 0]]), np.array([[0.95, 0.3, 0.6, 0.1]]), np.ones((1, 4), bool))
+    assert half["auc"] == pytest.approx(0.625)
     # A cloud with no strawberry and nothing predicted leaves IoU and recall undefined, not zero.
     empty = paper_code_metrics(np.zeros((1, 3), int), np.zeros((1, 3)), np.ones((1, 3), bool))
     assert np.isnan(empty["iou"]) and np.isnan(empty["recall"]) and empty["fpr"] == 0 and empty["kappa"] == 0

@@ -69,7 +69,11 @@ def test_report_writes_markdown_csv_pr_curves_and_overlays(entries, tmp_path):
         positives = int((e.target[e.valid] == 1).sum())
         assert float(r["paper_code_iou"]) == pytest.approx(float(r["strawberry_iou"]), abs=1e-4)
         assert float(r["paper_code_missed_percent"]) == pytest.approx(100 * fn / positives, abs=1e-3)
-        assert float(r["paper_code_fpr_percent"]) == pytest.approx(100 * fp / (valid - positives), abs=1e-3)
+        assert float(r["paper_code_marked_percent"]) == pytest.approx(100 * fp / (valid - positives), abs=1e-3)
+        tp, tn = positives - fn, valid - positives - fp          # the code's kappa from the same counts
+        expected = (positives * tp + (valid - positives) * tn) / valid ** 2
+        kappa = ((tp + tn) / valid - expected) / (1 - expected)
+        assert float(r["paper_code_kappa"]) == pytest.approx(kappa, abs=1e-3)
         assert float(r["paper_code_accuracy"]) == pytest.approx(float(r["accuracy"]), abs=1e-3)
     assert "| missed [%] | marked [%] |" in as_code
     assert "CNN3D, as the paper's code counts: the most strawberry points missed on " in md
