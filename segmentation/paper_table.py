@@ -268,7 +268,8 @@ def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
                          train_seconds=e.seconds,
                          paper_code_accuracy=100 * c["accuracy"], paper_code_kappa=c["kappa"],
                          paper_code_iou=c["iou"], paper_code_auc=c["auc"],
-                         paper_code_missed_percent=100 * (1 - c["recall"]), paper_code_marked_percent=100 * c["fpr"],
+                         paper_code_missed_percent=100 * (1 - c["recall"]),
+                         paper_code_marked_percent=100 * c["fpr"],
                          paper_accuracy=p[0] if p else None, paper_kappa=p[1] if p else None,
                          paper_mean_iou=p[2] if p else None, paper_auc=p[3] if p else None))
     return rows
@@ -349,7 +350,8 @@ def format_table(entries: Sequence[TableEntry]) -> str:
     lines = ["| source | model | train / test frames | Acc [%] | κ | mean IoU | AUC | FN [%] | FP [%] | "
              "FN + holes [%] | paper row | paper Acc [%] | paper κ | paper mean IoU | paper AUC |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in table_rows(entries):
+    rows = table_rows(entries)
+    for r in rows:
         lines.append(f"| {r['source']} | {r['model']} | {r['train_frames']} / {r['test_frames']} | "
                      f"{_num(r['accuracy'])} | {_num(r['kappa'])} | {_num(r['mean_iou'])} | {_num(r['auc'])} | "
                      f"{_num(r['fn_percent'])} | {_num(r['fp_percent'])} | {_num(r['fn_holes_percent'])} | "
@@ -370,7 +372,7 @@ def format_table(entries: Sequence[TableEntry]) -> str:
             "| source | model | Acc [%] | κ | IoU | AUC | missed [%] | marked [%] | paper row | paper Acc [%] | "
             "paper κ | paper mean IoU | paper AUC |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in table_rows(entries):
+    for r in rows:
         code.append(f"| {r['source']} | {r['model']} | {_num(r['paper_code_accuracy'])} | "
                     f"{_num(r['paper_code_kappa'])} | {_num(r['paper_code_iou'])} | {_num(r['paper_code_auc'])} | "
                     f"{_num(r['paper_code_missed_percent'], 1)} | {_num(r['paper_code_marked_percent'])} | "
