@@ -22,8 +22,8 @@ def parse_size(text: str) -> tuple[int, int]:
 def add_class_weight_option(group: argparse._ArgumentGroup) -> None:
     """--class-weight W: the strawberry class's cross-entropy weight (segmentation.train.TrainConfig)."""
     group.add_argument("--class-weight", type=NON_NEGATIVE, default=None, metavar="W",
-                       help="strawberry cross-entropy weight (default: from the strawberry fraction; the paper's "
-                            "published training code uses 16)")
+                       help="strawberry cross-entropy weight (default, or 0: from the strawberry fraction; a "
+                            "resumed run keeps its checkpoint's; the paper's published training code uses 16)")
 
 
 def add_source_options(parser: argparse.ArgumentParser, frames_default: int = 10) -> None:

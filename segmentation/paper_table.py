@@ -11,7 +11,7 @@ paper split its data, the first 80 % of the row for training and the last 20 % h
 (segmentation.dataset.split_by_stop); each model is trained on the training stops with
 segmentation.train.train and measured on the held-out ones, on the training grid, valid points only:
 with the metrics' standard definitions, and as the paper's published evaluation computes them
-(segmentation.metrics.paper_code_metrics), which is how its table's figures were counted.
+(segmentation.metrics.paper_code_metrics), which is how its table's figures appear to have been counted.
 A source is a camera URI or `truth`: the noise-free truth depth of emulated://paper (`truth:URI`,
 that of another emulated camera).
 """
