@@ -38,7 +38,7 @@ from segmentation.dataset import SegmentationDataset, make_sample, split_by_stop
 from segmentation.inference import load_model, overlay
 from segmentation.metrics import paper_code_metrics, segmentation_metrics
 from segmentation.shape_eval import ShapeSource, paper_counterpart, parse_source, source_stops, stop_positions
-from segmentation.train import TrainConfig, pick_device, predict_dataset, train
+from segmentation.train import TrainConfig, loss_weights, pick_device, predict_dataset, train
 
 # The D435 twice: in its own default depth mode, and in the one the paper's ROS driver (realsense-ros
 # 2.2) streamed by default, 640x480.
@@ -112,7 +112,7 @@ class TableEntry:
     held-out stops; paper_code: paper_code_metrics of the same; target, probability, valid: (N, H, W)
     of the held-out samples (for PR curves); colour: (N, H, W, 3) uint8 of the same, for overlays (None
     without a colour stream); holes: the held-out strawberry pixels without depth (left out of the
-    metrics)."""
+    metrics); strawberry_weight: the strawberry class's cross-entropy weight it was trained with."""
 
     source: str
     model: str
@@ -128,6 +128,7 @@ class TableEntry:
     paper_code: dict
     colour: Optional[np.ndarray] = field(default=None, repr=False)
     holes: int = 0
+    strawberry_weight: float = float("nan")
 
     @property
     def paper(self) -> Optional[tuple[float, float, float, float]]:
@@ -205,7 +206,8 @@ def train_and_measure(captured: SourceData, name: str, config: TableConfig, chec
                       train_frames=len(train_set), test_frames=len(test_set), seconds=seconds, metrics=m,
                       target=target, probability=prob, valid=valid, colour=colour,
                       holes=sum(int(s.get("holes", 0)) for s in test_set.samples),
-                      paper_code=paper_code_metrics(target, prob, valid, config.threshold))
+                      paper_code=paper_code_metrics(target, prob, valid, config.threshold),
+                      strawberry_weight=float(loss_weights(train_set, tc)[1]))
 
 
 def paper_table(config: TableConfig = TableConfig(), sources: Sequence[str] = SOURCES,
@@ -265,7 +267,7 @@ def table_rows(entries: Sequence[TableEntry]) -> list[dict]:
                          strawberry_iou=float(m["iou"][1]), false_negatives=fn, false_positives=fp,
                          valid_points=points, fn_percent=100.0 * fn / points, fp_percent=100.0 * fp / points,
                          holes=e.holes, fn_holes_percent=100.0 * (fn + e.holes) / points,
-                         train_seconds=e.seconds,
+                         train_seconds=e.seconds, strawberry_weight=e.strawberry_weight,
                          paper_code_accuracy=100 * c["accuracy"], paper_code_kappa=c["kappa"],
                          paper_code_iou=c["iou"], paper_code_auc=c["auc"],
                          paper_code_missed_percent=100 * (1 - c["recall"]),

@@ -74,6 +74,7 @@ def test_report_writes_markdown_csv_pr_curves_and_overlays(entries, tmp_path):
         expected = (positives * tp + (valid - positives) * tn) / valid ** 2
         kappa = ((tp + tn) / valid - expected) / (1 - expected)
         assert float(r["paper_code_kappa"]) == pytest.approx(kappa, abs=1e-3)
+        assert float(r["strawberry_weight"]) > 1               # from the fraction: strawberries are the rare class
         assert float(r["paper_code_accuracy"]) == pytest.approx(float(r["accuracy"]), abs=1e-3)
     assert "| missed [%] | marked [%] |" in as_code
     assert "CNN3D, as the paper's code counts: the most strawberry points missed on " in md
