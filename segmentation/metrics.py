@@ -112,8 +112,8 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
         kept = [v for v in values if np.isfinite(v)]
         return float(np.mean(kept)) if kept else float("nan")
 
-    def ratio(a: float, b: float) -> float:
-        return a / b if b else float("nan")
+    def ratio(a: float, b: float, empty: float = float("nan")) -> float:
+        return a / b if b else empty
 
     def counts(truth: np.ndarray, score: np.ndarray, at: float) -> tuple[int, int, int, int]:
         predicted = score >= at
@@ -133,8 +133,8 @@ def paper_code_metrics(target: Sequence[np.ndarray], probability: Sequence[np.nd
     precision, recall = [0.0], [1.0]
     for at in PAPER_CODE_THRESHOLDS:
         c = [counts(truth, score, at) for truth, score in clouds]
-        precision.append(float(np.mean([tp / (tp + fp) if tp + fp else 0.0 for tp, fp, _, _ in c])))
-        recall.append(float(np.mean([tp / (tp + fn) if tp + fn else 0.0 for tp, _, fn, _ in c])))
+        precision.append(float(np.mean([ratio(tp, tp + fp, 0.0) for tp, fp, _, _ in c])))
+        recall.append(float(np.mean([ratio(tp, tp + fn, 0.0) for tp, _, fn, _ in c])))
     precision.append(1.0)
     recall.append(0.0)
     return dict({k: nanmean(v) for k, v in figures.items()}, auc=float(skm.auc(recall, precision)) + 0.0,
