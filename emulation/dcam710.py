@@ -36,7 +36,7 @@ from sensors.uri import DeviceURI, parse_size
 from emulation import flesh, tof
 from emulation.camera import EmulatedCamera, Faults, take_common_options, unit_rays, world_for
 from emulation.renderer import GBuffer
-from emulation.sun import SUN, check_sun, daylight, diffuse_share, to_sun
+from emulation.sun import SUN, check_sun, diffuse_share, to_sun
 from emulation.world import World
 
 DEPTH_SIZE = (640, 480)
@@ -136,9 +136,9 @@ class DCAM710Camera(EmulatedCamera):
                                               distance, (k.fx, k.fy), p, mode)
         light = tof.stray_light(tof.lens_blur(tof.footprint_sum(light, p.footprint), p), p)
         amplitude, distance = tof.measured(light, mode)
-        # Sunlight by each surface's facing, from the sun and sky that light the D435 and the colour pass.
-        lit = daylight(g.normals, to_sun(g.pose), diffuse_share(self.sun))
-        sunlight = tof.ambient(tof.footprint_mean(g.nir * lit, p.footprint), self.sun, p, mode)
+        daylit = tof.reflected_daylight(g.nir, g.normals, rays, g.gloss, g.shininess, to_sun(g.pose),
+                                        diffuse_share(self.sun))
+        sunlight = tof.ambient(tof.footprint_mean(daylit, p.footprint), self.sun, p, mode)
         ratio = tof.over_exposure(light.light, sunlight, p)
         sigma = tof.depth_sigma(amplitude, light.light, sunlight, p, mode)
         conf = tof.confidence(amplitude, light.light, sunlight, p)

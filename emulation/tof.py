@@ -4,7 +4,7 @@ Each effect is a pure function over per-pixel arrays (+ `ToFParams`, the depth r
 `numpy.random.Generator`), composed in `emulation.dcam710.DCAM710Camera`:
 
     active_return → Returns (phasors; subsurface_returns in fruit) → single_bounce (multipath)
-    → footprint_sum → lens_blur → stray_light → measured (demodulation) → ambient
+    → footprint_sum → lens_blur → stray_light → measured (demodulation) → reflected_daylight → ambient
     → over_exposure (saturation) → depth_sigma, shot_noise → confidence → range_gate → to_depth_units
 
 A pixel does not measure a depth, it measures the phase of the sum of the phasors of all the light it
@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from sensors.frame import depth_units
@@ -91,6 +92,8 @@ class ToFParams:
       distant dark surfaces, as the paper found in the field. A surface facing elsewhere gets less
       (emulation.sun.daylight: fruit facing the camera about 0.6 of it in full sun, the sky's 0.18
       facing away); on the default overcast day, almost all sky, every facing gets nearly all of it.
+      The gloss share mirrors the sky instead, and glints where it mirrors the sun into the lens
+      (reflected_daylight).
     demodulation_contrast: fraction of the signal that is modulated (typical CW-ToF pixels: 0.4-0.6).
     read_noise: e- rms of the readout, added to the shot noise (typical CMOS ToF pixels: tens of e-).
     footprint: samples per pixel side over which a pixel's returns are summed as phasors (Keller & Kolb
@@ -196,13 +199,49 @@ def _over_distance(nir: np.ndarray, brdf: np.ndarray, distance: np.ndarray, para
     return np.where(distance > 0, signal, 0.0).astype(np.float32)
 
 
-def ambient(lit_nir: np.ndarray, sun: float, params: ToFParams, mode: DepthRange) -> np.ndarray:
-    """Unmodulated sunlight e- collected by each pixel: sun (0 indoor .. 1 full sun) × lit_nir, the NIR
-    reflectance times the share of the daylight that reaches the surface (emulation.sun.daylight: 1
-    facing the sun, the sky's share facing away from it).
+def reflected_daylight(nir: np.ndarray, normals: np.ndarray, unit_rays: np.ndarray, gloss: np.ndarray,
+                       shininess: np.ndarray, to_sun: np.ndarray, sky: float) -> np.ndarray:
+    """The daylight each surface sends back along its pixel's ray, as a share of what a white matte
+    surface facing the sun sends (the unit of ToFParams.ambient_full_sun), split as active_return
+    splits the camera's own light: the diffuse part nir·(1 − gloss)·daylight (emulation.sun.daylight,
+    the sky's share `sky` whatever the facing and the sun's by its incidence), and the gloss part
+    nir·gloss·(sky + (1 − sky)·(m + 8)/8·max(n·h, 0)^m·max(n·s, 0)): the even sky that the gloss
+    mirrors, and the sun's glint, active_return's lobe about the half vector h between the sun s and
+    the view. The same sun and sky light the D435 and the colour pass (emulation.stereo).
+
+    nir, gloss, shininess (m) (H, W); normals (H, W, 3) facing the camera and unit_rays (H, W, 3) towards
+    the scene, in the camera frame; to_sun (3,) unit, in the same frame; sky in [0, 1]."""
+    f32 = lambda a: np.ascontiguousarray(a, np.float32)           # noqa: E731
+    out = np.empty(np.shape(nir), np.float32)
+    _reflected_daylight(f32(nir), f32(normals), f32(np.broadcast_to(unit_rays, np.shape(normals))), f32(gloss),
+                        f32(shininess), f32(to_sun), np.float32(sky), out)
+    return out
+
+
+@numba.njit(parallel=True, cache=True, fastmath=True)
+def _reflected_daylight(nir, normals, rays, gloss, shininess, s, sky, out):
+    one, zero = np.float32(1), np.float32(0)
+    for y in numba.prange(nir.shape[0]):
+        for x in range(nir.shape[1]):
+            nx, ny, nz = normals[y, x, 0], normals[y, x, 1], normals[y, x, 2]
+            cos_sun = max(nx * s[0] + ny * s[1] + nz * s[2], zero)
+            g = gloss[y, x]
+            value = (one - g) * ((one - sky) * cos_sun + sky) + g * sky      # emulation.sun.daylight
+            if g > 0 and cos_sun > 0 and sky < 1:
+                hx, hy, hz = s[0] - rays[y, x, 0], s[1] - rays[y, x, 1], s[2] - rays[y, x, 2]
+                cos_half = (nx * hx + ny * hy + nz * hz) / max(np.sqrt(hx * hx + hy * hy + hz * hz), np.float32(1e-12))
+                if cos_half > 0:
+                    m = shininess[y, x]
+                    value += g * (one - sky) * (m + np.float32(8)) / np.float32(8) * cos_half ** m * cos_sun
+            out[y, x] = nir[y, x] * value
+
+
+def ambient(daylit: np.ndarray, sun: float, params: ToFParams, mode: DepthRange) -> np.ndarray:
+    """Unmodulated sunlight e- collected by each pixel: sun (0 indoor .. 1 full sun) × daylit, the
+    daylight its surface sends back (reflected_daylight: 1 for a white matte surface facing the sun).
 
     An extended source: the radiance a pixel sees does not fall with distance."""
-    return (params.ambient_full_sun * mode.exposure * float(sun) * lit_nir).astype(np.float32)
+    return (params.ambient_full_sun * mode.exposure * float(sun) * daylit).astype(np.float32)
 
 
 @dataclass(frozen=True, eq=False)

@@ -43,6 +43,37 @@ def test_active_return_falls_with_distance_squared_and_rises_with_gloss_facing()
     assert (tof.active_return(gloss=_flat(0.0), distance=_flat(0.0), **args) == 0).all()
 
 
+def test_gloss_mirrors_the_sky_and_glints_where_it_mirrors_the_sun_into_the_lens():
+    # The camera looks down +z; the sun lies 60° off the view, up the image (−y), s = (0, −sin 60°, −cos 60°).
+    s = np.array([0.0, -np.sin(np.pi / 3), -np.cos(np.pi / 3)], np.float32)
+    ray = np.array([0.0, 0.0, 1.0], np.float32)
+    half = (s - ray) / np.linalg.norm(s - ray)                 # the normal that mirrors the sun into the lens
+    facing = np.array([0.0, 0.0, -1.0], np.float32)            # faces the camera: 30° off the half vector
+    away = np.array([0.0, np.sin(0.3), -np.cos(0.3)], np.float32)   # tilted down, away from the sun
+    normals = np.array([[half, facing, away]], np.float32)
+    rays = np.broadcast_to(ray, normals.shape)
+    sky, nir, m = 0.18, 0.75, 60.0
+
+    def daylit(gloss):
+        return tof.reflected_daylight(_flat(nir, (1, 3)), normals, rays, _flat(gloss, (1, 3)), _flat(m, (1, 3)),
+                                      s, sky)[0]
+
+    cos_sun = np.maximum(normals[0] @ s, 0.0)
+    lit = (1 - sky) * cos_sun + sky
+    np.testing.assert_allclose(daylit(0.0), nir * lit, rtol=1e-5)            # matte: sun and sky by facing
+    # All gloss: the even sky's share, and at the half vector the glint, (m + 8)/8 × the sun's incidence.
+    glint = (1 - sky) * (m + 8) / 8 * np.cos(np.pi / 6)
+    # (The face towards the camera keeps a trace of the glint, 30° off its peak: cos^60 30° ≈ 2e-4.)
+    np.testing.assert_allclose(daylit(1.0), nir * np.array([sky + glint, sky, sky]), rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(daylit(0.35), 0.65 * daylit(0.0) + 0.35 * daylit(1.0), rtol=1e-5)
+    # No surface, no daylight back; indoors-like even light (sky 1) reaches every facing alike.
+    none = tof.reflected_daylight(_flat(0.0, (1, 1)), np.zeros((1, 1, 3), np.float32), rays[:, :1], _flat(0.0, (1, 1)),
+                                  _flat(m, (1, 1)), s, sky)
+    assert none[0, 0] == 0.0
+    even = tof.reflected_daylight(_flat(nir, (1, 3)), normals, rays, _flat(0.35, (1, 3)), _flat(m, (1, 3)), s, 1.0)
+    np.testing.assert_allclose(even, nir, rtol=1e-5)
+
+
 def test_depth_noise_grows_with_distance_and_sunlight_and_falls_with_signal():
     nir = _flat(0.5, (1, 1))
     signal = {d: tof.active_return(nir, _flat(1.0, (1, 1)), _flat(0.0, (1, 1)), _flat(1.0, (1, 1)),
