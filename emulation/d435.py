@@ -24,6 +24,9 @@ URI options (besides the common seed, at, row, sun, serial, name, drop, timeout_
   matcher=d4|sgbm  the D4-style matcher (default) or OpenCV SGBM with a sub-pixel refit, to compare
   decimation=N, spatial=1, temporal=1, hole_filling=0|1|2
                    librealsense post-processing, as d435:// takes it
+  align=color|off  depth aligned to the colour camera by librealsense's rs.align, as realsense-ros's
+                   aligned_depth_to_color (sensors.realsense_align): truth from the colour camera's view,
+                   no IR images
 """
 from __future__ import annotations
 
@@ -37,6 +40,7 @@ import cv2
 
 from sensors.frame import GroundTruth, RGBDFrame
 from sensors.geometry import Extrinsics, Intrinsics
+from sensors.realsense_align import ColorAlignment, take_align_option
 from sensors.realsense_filters import DepthPostProcessing, FilterSettings, take_filter_options
 from sensors.uri import DeviceURI, parse_size
 from emulation.camera import EmulatedCamera, Faults, take_common_options, world_for
@@ -78,7 +82,9 @@ class D435Camera(EmulatedCamera):
     factor over the world's surfaces (see emulation.stereo.Texture), e.g. a printed speckle target,
     used instead of the materials' own natural texture; matching: D4Params for the D4-style matcher
     (e.g. a preset from emulation.d4.PRESETS) or SGBMParams for OpenCV's; filters: librealsense
-    post-processing of the depth.
+    post-processing of the depth; align: the depth aligned to the colour camera after the filters
+    (sensors.realsense_align), its truth rendered from the colour camera's view, and no IR images
+    (they stay on the depth imager's grid).
 
     After each capture `timings` holds the seconds spent rendering, forming the IR images, matching
     and post-processing.
@@ -91,8 +97,10 @@ class D435Camera(EmulatedCamera):
                  color_size: Optional[tuple[int, int]] = (1280, 720), fps: float = 30.0, sun: float = SUN,
                  emitter: bool = True, params: StereoParams = StereoParams(),
                  texture: Optional[Texture] = None, matching: D4Params | SGBMParams = D4Params(),
-                 filters: FilterSettings = FilterSettings()) -> None:
+                 filters: FilterSettings = FilterSettings(), align: bool = False) -> None:
         super().__init__(world, serial, mount=mount, faults=faults, seed=seed, name=name)
+        if align and color_size is None:
+            raise ValueError("D435 depth aligned to colour needs the colour stream: give a colour mode")
         if tuple(depth_size) not in DEPTH_FX:
             raise ValueError(f"D435 depth {depth_size[0]}x{depth_size[1]} is not a D435 mode; use one of "
                              + ", ".join(f"{w}x{h}" for w, h in DEPTH_FX))
@@ -128,7 +136,9 @@ class D435Camera(EmulatedCamera):
         # by the modes' focal lengths (640x480 is a crop, the others span the whole field).
         self.speckle_contrast = speckle_contrast(PIXEL_PITCH * DEPTH_FX[(1280, 720)] / f)
         self.filters = filters
+        self.align = bool(align)
         self._post: Optional[DepthPostProcessing] = None
+        self._aligner: Optional[tuple[Intrinsics, ColorAlignment]] = None
         self.timings: dict[str, float] = {}
         self._rays = self.depth_intrinsics.rays()
 
@@ -140,7 +150,7 @@ class D435Camera(EmulatedCamera):
                           name=self.name, depth_size=(k.width, k.height),
                           color_size=None if c is None else (c.width, c.height), fps=self.fps, sun=self.sun,
                           emitter=self.emitter, params=params, texture=self.texture,
-                          matching=self.matcher.params, filters=self.filters)
+                          matching=self.matcher.params, filters=self.filters, align=self.align)
 
     @property
     def min_z(self) -> float:
@@ -233,10 +243,12 @@ class D435Camera(EmulatedCamera):
         if self.emitter:
             shadow = self.world.render(self.shadow_intrinsics, offset_pose(left_pose, p.projector_offset),
                                        color=False, geometry=False).depth
-        color = None
+        color = color_view = None
         if self.color_intrinsics is not None:
-            color = self.world.render(self.color_intrinsics, offset_pose(left_pose, COLOR_OFFSET),
-                                      color=True, geometry=False).color
+            # Aligned frames take their truth from the colour camera's view: render its geometry too.
+            color_view = self.world.render(self.color_intrinsics, offset_pose(left_pose, COLOR_OFFSET),
+                                           color=True, geometry=self.align)
+            color = color_view.color
         mirror = self._mirror(left_pose, left, right)     # one map for both: they share an orientation
         t1 = time.perf_counter()
         radiance_left = self._radiance(left, left_pose, p.projector_offset, shadow, mirror)
@@ -256,11 +268,26 @@ class D435Camera(EmulatedCamera):
             truth, extras, ir_left, ir_right = (_resampled(x, k) for x in (truth, extras, ir_left, ir_right))
             # Disparity in pixels of the decimated grid, so that fx·B/d holds with its intrinsics.
             extras["disparity"] = extras["disparity"] * np.float32(k.fx / self.depth_intrinsics.fx)
+        to_color = self.depth_to_color
+        if self.align:
+            depth, k, to_color = self._aligned(depth, k, color), self.color_intrinsics, Extrinsics()
+            truth = GroundTruth(depth=color_view.depth, labels=color_view.labels, instances=color_view.instances,
+                                normals=color_view.normals)
+            ir_left = ir_right = None
+            extras = {}
         self.timings = {"render": t1 - t0, "ir": t2 - t1, "match": t3 - t2, "filters": time.perf_counter() - t3}
         return self._frame(number, timestamp, depth=depth, depth_scale=DEPTH_SCALE, depth_intrinsics=k,
                            color=color, color_intrinsics=self.color_intrinsics if color is not None else None,
-                           depth_to_color=self.depth_to_color if color is not None else None,
+                           depth_to_color=to_color if color is not None else None,
                            ir=ir_left, ir_right=ir_right, truth=truth, extras=extras)
+
+    def _aligned(self, depth: np.ndarray, k: Intrinsics, color: np.ndarray) -> np.ndarray:
+        """The depth on grid `k` (the filters' output) aligned to the colour grid by librealsense."""
+        if self._aligner is None or self._aligner[0] != k:
+            if self._aligner is not None:
+                self._aligner[1].close()
+            self._aligner = (k, ColorAlignment(k, self.color_intrinsics, self.depth_to_color, DEPTH_SCALE))
+        return self._aligner[1](depth, color)
 
     def _post_process(self, depth: np.ndarray, number: int, timestamp: float) -> tuple[np.ndarray, Intrinsics]:
         if self._post is None:
@@ -271,6 +298,9 @@ class D435Camera(EmulatedCamera):
         if self._post is not None:
             self._post.close()
             self._post = None
+        if self._aligner is not None:
+            self._aligner[1].close()
+            self._aligner = None
 
 
 def _resampled(value, k: Intrinsics):
@@ -326,4 +356,11 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     return D435Camera(world_for(options), serial=options.serial, faults=options.faults, seed=options.seed,
                       name=options.name, depth_size=(w, h), color_size=color_size, fps=fps or 30.0,
                       sun=options.sun, emitter=emitter, params=params, matching=matching,
-                      filters=take_filter_options(uri))
+                      filters=take_filter_options(uri), align=_take_align(uri, color_size))
+
+
+def _take_align(uri: DeviceURI, color_size: Optional[tuple[int, int]]) -> bool:
+    align = take_align_option(uri)
+    if align and color_size is None:
+        raise ValueError(f"{uri.uri}: align=color aligns depth to the colour stream; leave color=off out")
+    return align

@@ -11,6 +11,8 @@ URI: `d435://` opens the first connected RealSense; options:
   emitter=0|1              IR projector off/on;  laser_power=MW  projector power in milliwatts (0–360)
   decimation=N, spatial=1, temporal=1, hole_filling=0|1|2
                            librealsense post-processing filters, applied in the order Intel recommends
+  align=color|off          depth aligned to the colour stream by rs.align after the filters, as
+                           realsense-ros's aligned_depth_to_color (needs colour; no IR then)
   realtime=0|1             playback of a file only: 1 plays at recorded speed (may skip frames), default 0 (every frame)
   name=…                   the camera's name in recordings (default d435)
 
@@ -32,6 +34,7 @@ from sensors.camera import DepthCamera
 from sensors.errors import BackendUnavailable, CameraDisconnected, CameraError, CameraNotFound, CameraTimeout
 from sensors.frame import DeviceInfo, RGBDFrame
 from sensors.geometry import Extrinsics, Intrinsics
+from sensors.realsense_align import take_align_option
 from sensors.realsense_filters import Filters, take_filter_options
 from sensors.realsense_sdk import import_sdk
 from sensors.uri import DeviceURI, parse_size
@@ -121,12 +124,13 @@ class RealSenseCamera(DepthCamera):
     """A RealSense D435 or a librealsense recording, through one rs.pipeline."""
 
     def __init__(self, rs, serial: Optional[str], file: Optional[str], depth, color, ir: bool, settings: dict,
-                 filters: Filters, realtime: bool, name: Optional[str]) -> None:
+                 filters: Filters, realtime: bool, name: Optional[str], align: bool = False) -> None:
         super().__init__(name or "d435")
         self.rs = rs
         self.file = file
         self._depth, self._color, self._ir = depth, color, ir
         self._settings, self._filters, self._realtime = settings, filters, realtime
+        self._align = rs.align(rs.stream.color) if align else None
         self._pipeline = None
         self._device = None
         self._last_number: Optional[int] = None
@@ -242,7 +246,9 @@ class RealSenseCamera(DepthCamera):
                 self._raise_missing(timeout)
             depth = frames.get_depth_frame()
             # The syncer may hand out a depth frame again, paired with the next colour frame: skip it.
-            if depth and (self._last_number is None or depth.get_frame_number() > self._last_number):
+            # Aligned depth needs its colour frame.
+            if depth and (self._last_number is None or depth.get_frame_number() > self._last_number) \
+                    and (self._align is None or frames.get_color_frame()):
                 return self._frame(frames)
             if time.monotonic() >= deadline:
                 self._raise_missing(timeout)
@@ -269,7 +275,10 @@ class RealSenseCamera(DepthCamera):
     def _frame(self, frames) -> RGBDFrame:
         rs = self.rs
         raw = frames.get_depth_frame()
-        depth_frame = self._filters.depth(raw)
+        if self._align is not None:     # the filters, then the alignment, as realsense-ros runs them
+            depth_frame = self._align.process(self._filters.frames(frames).as_frameset()).get_depth_frame()
+        else:
+            depth_frame = self._filters.depth(raw)
         number = raw.get_frame_number()
         if self._last_number is not None and number > self._last_number + 1:
             self.dropped += number - self._last_number - 1
@@ -281,7 +290,7 @@ class RealSenseCamera(DepthCamera):
             if c:
                 color = color_array(rs, c)
                 color_k = self._intrinsics_of(c.profile)
-        if self._has_ir:
+        if self._has_ir and self._align is None:
             f = frames.get_infrared_frame(1) or frames.get_infrared_frame(0)
             if f:
                 ir = np.asanyarray(self._filters.ir(f).get_data()).copy()
@@ -289,7 +298,8 @@ class RealSenseCamera(DepthCamera):
                          depth_intrinsics=self._intrinsics_of(depth_frame.profile),
                          timestamp=raw.get_timestamp() / 1000.0, system_time=time.time(), frame_number=number,
                          device=self._info, color=color, color_intrinsics=color_k,
-                         depth_to_color=self.depth_to_color if color is not None else None,
+                         depth_to_color=(Extrinsics() if self._align is not None else self.depth_to_color)
+                         if color is not None else None,
                          ir=ir if ir is not None and ir.shape == depth.shape else None)
 
     def _intrinsics_of(self, profile) -> Intrinsics:
@@ -357,11 +367,14 @@ def open_camera(uri: DeviceURI) -> RealSenseCamera:
     realtime = uri.take("realtime", bool, False)
     name = uri.take("name", str, None)
     ir = uri.take("ir", bool, False)
+    align = take_align_option(uri)
     uri.done()
+    if align and color is False:
+        raise ValueError(f"{uri.uri}: align=color aligns depth to the colour stream; leave color=off out")
     if file:
         live = [k for k in LIVE_ONLY if k in settings or (k == "serial" and serial)]
         if live:
             raise ValueError(f"{uri.uri}: option(s) {', '.join(live)} set a live device; a recording plays "
                              "as it was recorded")
         file = playable(file)
-    return RealSenseCamera(rs, serial, file, depth, color, ir, settings, filters, realtime, name)
+    return RealSenseCamera(rs, serial, file, depth, color, ir, settings, filters, realtime, name, align)

@@ -69,9 +69,13 @@ class Filters:
             self.chain.append(rs.hole_filling_filter(settings.hole_filling))
 
     def depth(self, frame):
+        return self.frames(frame).as_depth_frame()
+
+    def frames(self, frames):
+        """The chain over a frame or a frameset (librealsense's filters process its depth, pass the rest)."""
         for f in self.chain:
-            frame = f.process(frame)
-        return frame.as_depth_frame()
+            frames = f.process(frames)
+        return frames
 
     def ir(self, frame):
         return self.ir_decimation.process(frame) if self.ir_decimation else frame

@@ -391,3 +391,29 @@ def _post(x: float) -> trimesh.Trimesh:
     post = trimesh.creation.box((0.01, 0.01, 1.0))
     post.apply_translation((x, 0.3, HEIGHT))
     return post
+
+
+def test_depth_aligned_to_colour_lies_on_the_colour_grid_where_the_colour_camera_sees_it():
+    # Posts 0.3 m away before a wall 0.6 m away: aligned to the colour camera (15 mm to the left of the
+    # depth imager), each post's depth lands where the colour camera's own view shows the post.
+    objects = [plane(0.6, material=GROUND_MAT)] + [SceneObject(_post(0.05 * i), MATTE_GREY, i + 1)
+                                                   for i in range(-3, 4)]
+    cam = camera(objects, size=(848, 480), color_size=(640, 480), align=True)
+    check_camera(cam, frames=2)
+    frame = one_frame(cam)
+    assert frame.depth.shape == frame.truth.depth.shape == frame.color.shape[:2] == (480, 640)
+    assert frame.depth_intrinsics == frame.color_intrinsics and frame.depth_intrinsics.fx == pytest.approx(615.5)
+    assert np.allclose(frame.depth_to_color.translation, 0) and frame.ir is None and frame.ir_right is None
+    z, truth = frame.depth_m(), frame.truth.depth
+    # The posts' depth where the colour camera sees the posts: with the 15 mm between the cameras the
+    # wrong way round, a post would land 2·fx·0.015/0.3 ≈ 62 colour pixels off, on the wall.
+    posts = (truth > 0) & (truth < 0.4)
+    measured = posts & np.isfinite(z)
+    assert measured.sum() > 0.6 * posts.sum() and (np.abs(z[measured] - 0.3) < 0.02).mean() > 0.85
+    with pytest.raises(ValueError, match="colour"):
+        camera(objects, color_size=None, align=True)
+    with pytest.raises(ValueError, match="align"):
+        open_camera("emulated://d435?color=off&align=color")
+    assert open_camera("emulated://d435?color=640x480&align=color").align
+    with pytest.raises(ValueError, match="align"):
+        open_camera("emulated://d435?align=depth")

@@ -10,7 +10,8 @@ depth, the depth range (1st and 99th percentiles and the largest, metres along t
 the share of the cloud's pixels and of its points with depth that are strawberry (ripe and unripe,
 as the paper annotated "the location of strawberry fruits") and ripe, and the ripe berries per cloud
 (instances with at least MIN_PIXELS pixels with depth). The emulated D435 runs at 640x480, the
-paper's stereo cloud size. Run on demand; not part of the test suite.
+paper's stereo cloud size, on its depth imager's grid and aligned to its 640x480 colour camera
+(realsense-ros's aligned_depth_to_color). Run on demand; not part of the test suite.
 """
 from __future__ import annotations
 
@@ -28,7 +29,8 @@ MIN_PIXELS = 20
 PAPER = {"stereo": ("~300k", "20 cm – 65 m", 4.9, 750 / 57), "ToF": ("~300k", "20–70 cm", 3.0, 1574 / 132),
          "simu": ("~400k", "20–80 cm", 4.5, 1200 / 134)}
 SOURCES = {"emulated://paper?reflectance=0": "simu", "emulated://dcam710?color=0": "ToF",
-           "emulated://d435?depth=640x480&color=0": "stereo"}
+           "emulated://d435?depth=640x480&color=0": "stereo",
+           "emulated://d435?depth=640x480&color=640x480&align=color": "stereo"}
 
 
 @dataclass
