@@ -118,8 +118,8 @@ class EmulatedCamera(DepthCamera):
         return np.random.default_rng([self._seed, number, 1])
 
     def pose(self) -> np.ndarray:
-        """4x4 camera-to-world of the depth sensor now."""
-        return self.world.camera_pose(self.mount)
+        """4x4 camera-to-world of the depth sensor now (its imager, as mounted)."""
+        return self.world.camera_pose(self._mount)
 
     def _start(self) -> None:
         pass

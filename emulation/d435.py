@@ -87,7 +87,7 @@ class D435Camera(EmulatedCamera):
     (they stay on the depth imager's grid).
 
     After each capture `timings` holds the seconds spent rendering, forming the IR images, matching
-    and post-processing.
+    and post-processing ("filters", the alignment included).
     """
 
     model = "D435"
@@ -146,11 +146,17 @@ class D435Camera(EmulatedCamera):
         """A new camera like this one (world, serial, mount, faults, seed, name, modes, sun, emitter,
         texture, matcher, filters) with other optics, light and sensor parameters."""
         k, c = self.depth_intrinsics, self.color_intrinsics
-        return D435Camera(self.world, self.info.serial, mount=self.mount, faults=self.faults, seed=self._seed,
+        return D435Camera(self.world, self.info.serial, mount=self._mount, faults=self.faults, seed=self._seed,
                           name=self.name, depth_size=(k.width, k.height),
                           color_size=None if c is None else (c.width, c.height), fps=self.fps, sun=self.sun,
                           emitter=self.emitter, params=params, texture=self.texture,
                           matching=self.matcher.params, filters=self.filters, align=self.align)
+
+    @property
+    def mount(self) -> Optional[Extrinsics]:
+        """The depth optical frame in base_link: the colour camera's where the depth is aligned to it.
+        The imagers stay where they are mounted (pose())."""
+        return self.depth_to_color.inverse().compose(self._mount) if self.align else self._mount
 
     @property
     def min_z(self) -> float:
@@ -356,11 +362,4 @@ def open_camera(uri: DeviceURI) -> D435Camera:
     return D435Camera(world_for(options), serial=options.serial, faults=options.faults, seed=options.seed,
                       name=options.name, depth_size=(w, h), color_size=color_size, fps=fps or 30.0,
                       sun=options.sun, emitter=emitter, params=params, matching=matching,
-                      filters=take_filter_options(uri), align=_take_align(uri, color_size))
-
-
-def _take_align(uri: DeviceURI, color_size: Optional[tuple[int, int]]) -> bool:
-    align = take_align_option(uri)
-    if align and color_size is None:
-        raise ValueError(f"{uri.uri}: align=color aligns depth to the colour stream; leave color=off out")
-    return align
+                      filters=take_filter_options(uri), align=take_align_option(uri, color_size is not None))

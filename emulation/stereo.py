@@ -398,7 +398,7 @@ def _radiance_rows(first, stop, points, normals, nir, gloss, shininess, sharp, s
                 spec = _lobe(nx, ny, nz, lx * inv_l + vx, ly * inv_l + vy, lz * inv_l + vz, n) * smeared[y, x]
                 if sun_e > 0 and cos_sun > 0:
                     glint = _lobe(nx, ny, nz, to_sun[0] + vx, to_sun[1] + vy, to_sun[2] + vz, n)
-                    spec += glint * sun_e * (one - sky)
+                    spec += glint * sun_e * (one - sky) * cos_sun       # the lobe times the irradiance
                 # The gloss mirrors the daylight from the mirror direction r = 2(n·v)n − v too, through
                 # the map of the nearest exponent; without maps an even sky of radiance sky_e/π.
                 around = sun_e * sky * np.float32(1 / np.pi)

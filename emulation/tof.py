@@ -4,7 +4,8 @@ Each effect is a pure function over per-pixel arrays (+ `ToFParams`, the depth r
 `numpy.random.Generator`), composed in `emulation.dcam710.DCAM710Camera`:
 
     active_return → Returns (phasors; subsurface_returns in fruit) → single_bounce (multipath)
-    → footprint_sum → lens_blur → stray_light → measured (demodulation) → reflected_daylight → ambient
+    → footprint_sum → lens_blur → stray_light → measured (demodulation)
+    → reflected_daylight → footprint_mean → ambient
     → over_exposure (saturation) → depth_sigma, shot_noise → confidence → range_gate → to_depth_units
 
 A pixel does not measure a depth, it measures the phase of the sum of the phasors of all the light it
@@ -86,11 +87,11 @@ class ToFParams:
     saturation_invalid: a pixel whose well overflowed has clipped correlation samples and no
       trustworthy phase; the SDK reports it as no measurement (0xFFFF, which the driver maps to 0).
       False keeps the phase such a pixel measured (a device that does not flag saturation).
-    ambient_full_sun: e- of sunlight in the illuminator's band from a white surface facing the sun in
+    ambient_full_sun: e- of sunlight in the illuminator's band from a white matte surface facing the sun in
       full sun (sun=1), near-mode integration. An assumption: the active return of a white target at
       about 1.1 m, so that full sun makes outdoor ToF visibly noisier, fills wells sooner and drops
       distant dark surfaces, as the paper found in the field. A surface facing elsewhere gets less
-      (emulation.sun.daylight: fruit facing the camera about 0.6 of it in full sun, the sky's 0.18
+      (emulation.sun.daylight: the matte share of fruit facing the camera about 0.6 of it in full sun, the sky's 0.18
       facing away); on the default overcast day, almost all sky, every facing gets nearly all of it.
       The gloss share mirrors the sky instead, and glints where it mirrors the sun into the lens
       (reflected_daylight).

@@ -12,7 +12,7 @@ URI: `d435://` opens the first connected RealSense; options:
   decimation=N, spatial=1, temporal=1, hole_filling=0|1|2
                            librealsense post-processing filters, applied in the order Intel recommends
   align=color|off          depth aligned to the colour stream by rs.align after the filters, as
-                           realsense-ros's aligned_depth_to_color (needs colour; no IR then)
+                           realsense-ros's aligned_depth_to_color (needs colour; not with ir=1)
   realtime=0|1             playback of a file only: 1 plays at recorded speed (may skip frames), default 0 (every frame)
   name=…                   the camera's name in recordings (default d435)
 
@@ -219,6 +219,10 @@ class RealSenseCamera(DepthCamera):
                                if self._color_profile is not None else None)
         self._has_ir = any(s.stream_type() == rs.stream.infrared and s.stream_index() in (0, 1)
                            for s in profile.get_streams())
+        if self._align is not None and self._color_profile is None:
+            self._stop()
+            raise CameraError(f"{self._info.model} {self.serial}: align=color, but the "
+                              f"{'recording' if self.file else 'device'} streams no colour")
         self._intrinsics: dict = {}
         self._last_number = None   # a recording starts again from its first frame
 
@@ -290,7 +294,7 @@ class RealSenseCamera(DepthCamera):
             if c:
                 color = color_array(rs, c)
                 color_k = self._intrinsics_of(c.profile)
-        if self._has_ir and self._align is None:
+        if self._has_ir and self._align is None:     # a recording plays its IR even without ir=1
             f = frames.get_infrared_frame(1) or frames.get_infrared_frame(0)
             if f:
                 ir = np.asanyarray(self._filters.ir(f).get_data()).copy()
@@ -367,10 +371,8 @@ def open_camera(uri: DeviceURI) -> RealSenseCamera:
     realtime = uri.take("realtime", bool, False)
     name = uri.take("name", str, None)
     ir = uri.take("ir", bool, False)
-    align = take_align_option(uri)
+    align = take_align_option(uri, color is not False, ir)
     uri.done()
-    if align and color is False:
-        raise ValueError(f"{uri.uri}: align=color aligns depth to the colour stream; leave color=off out")
     if file:
         live = [k for k in LIVE_ONLY if k in settings or (k == "serial" and serial)]
         if live:

@@ -15,7 +15,7 @@ from typing import Optional
 import numpy as np
 
 from sensors.geometry import Intrinsics
-from sensors.realsense_sdk import import_sdk
+from sensors.realsense_sdk import add_video_stream, import_sdk, send_video_frame
 from sensors.uri import DeviceURI
 
 
@@ -95,34 +95,20 @@ class DepthPostProcessing:
         self._filters = Filters(rs, settings)
         self._device = rs.software_device()
         sensor = self._sensor = self._device.add_sensor("Stereo Module")
-        k = rs.intrinsics()
-        k.width, k.height, k.fx, k.fy, k.ppx, k.ppy = (intrinsics.width, intrinsics.height, intrinsics.fx,
-                                                       intrinsics.fy, intrinsics.cx, intrinsics.cy)
-        k.model, k.coeffs = rs.distortion.none, [0.0] * 5
-        stream = rs.video_stream()
-        stream.type, stream.index, stream.uid = rs.stream.depth, 0, 0
-        stream.width, stream.height, stream.fps, stream.bpp, stream.fmt = k.width, k.height, 30, 2, rs.format.z16
-        stream.intrinsics = k
-        self._profile = sensor.add_video_stream(stream).as_video_stream_profile()
+        self._profile = add_video_stream(rs, sensor, rs.stream.depth, 0, intrinsics, rs.format.z16, 2)
         sensor.add_read_only_option(rs.option.depth_units, float(depth_scale))
         sensor.add_read_only_option(rs.option.stereo_baseline, float(baseline * 1000.0))   # mm
         self._queue = rs.frame_queue(2)
         sensor.open(self._profile)
         sensor.start(self._queue)
-        self._width = intrinsics.width
 
     def __call__(self, depth: np.ndarray, number: int, timestamp: float) -> tuple[np.ndarray, Intrinsics]:
         """Filter one depth image. depth: (H, W) uint16 in depth_scale units (0 = no measurement) on the
         grid of the intrinsics given at construction; number: its frame number; timestamp: its device
         time, s. Returns the filtered depth (h, w) uint16 in the same units and its intrinsics (smaller
         under decimation)."""
-        rs = self._rs
-        f = rs.software_video_frame()
-        f.pixels = np.ascontiguousarray(depth, np.uint16)
-        f.bpp, f.stride = 2, 2 * self._width
-        f.timestamp, f.domain, f.frame_number = timestamp * 1000.0, rs.timestamp_domain.hardware_clock, number
-        f.profile = self._profile
-        self._sensor.on_video_frame(f)
+        send_video_frame(self._rs, self._sensor, self._profile, np.asarray(depth, np.uint16), number,
+                         timestamp * 1000.0)
         frame = self._queue.wait_for_frame(5000)
         out = self._filters.depth(frame)
         i = out.profile.as_video_stream_profile().intrinsics

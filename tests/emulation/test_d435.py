@@ -410,6 +410,13 @@ def test_depth_aligned_to_colour_lies_on_the_colour_grid_where_the_colour_camera
     posts = (truth > 0) & (truth < 0.4)
     measured = posts & np.isfinite(z)
     assert measured.sum() > 0.6 * posts.sum() and (np.abs(z[measured] - 0.3) < 0.02).mean() > 0.85
+    # Recordings place the depth optical frame by the mount: the colour camera's, 15 mm to the left;
+    # the imagers render from where they are.
+    plain = camera(objects, size=(848, 480), color_size=(640, 480))
+    np.testing.assert_allclose(cam.mount.translation - plain.mount.translation,
+                               plain.mount.rotation @ np.array([-0.015, 0.0, 0.0]), atol=1e-12)
+    np.testing.assert_array_equal(cam.mount.rotation, plain.mount.rotation)
+    np.testing.assert_array_equal(cam.pose(), plain.pose())
     with pytest.raises(ValueError, match="colour"):
         camera(objects, color_size=None, align=True)
     with pytest.raises(ValueError, match="align"):

@@ -107,6 +107,32 @@ def test_gloss_mirrors_an_even_sky_back_from_every_facing():
     np.testing.assert_allclose(radiance(0.35), (0.65 * 0.7 + 0.35) * sky, rtol=1e-5)
 
 
+def test_the_suns_glint_is_the_gloss_lobe_times_the_suns_irradiance():
+    # A glossy point 0.5 m ahead, the sun 60° off the view up the image: where the normal halves the
+    # angle between the sun and the view the glint is the normalised lobe (m + 8)/(8π) times the sun's
+    # irradiance there, sun_e·(1 − sky)·cos 30°; a face towards the camera gets almost none of it.
+    s = np.array([0.0, -np.sin(np.pi / 3), -np.cos(np.pi / 3)], np.float32)
+    view = np.array([0.0, 0.0, -1.0], np.float32)                      # from the point towards the camera
+    half = (s + view) / np.linalg.norm(s + view)
+    normals = np.array([[half, view]], np.float32)
+    points = np.tile(np.array([0.0, 0.0, 0.5], np.float32), (1, 2, 1))
+    shape, m, sky, sun = (1, 2), 60.0, 0.2, 1.0
+
+    def radiance(gloss: float) -> np.ndarray:
+        dark = np.zeros(shape, np.float32)                              # no projector light
+        return surface_radiance(points, normals, np.full(shape, 0.7, np.float32), np.full(shape, gloss, np.float32),
+                                np.full(shape, m, np.float32), dark, dark, np.zeros(3, np.float32), s, sun,
+                                StereoParams(sky_fraction=sky))[0]
+    sun_e = sun * StereoParams().sun_irradiance
+    glint = (m + 8) / (8 * np.pi) * sun_e * (1 - sky) * np.cos(np.pi / 6)
+    even_sky = sun_e * sky / np.pi
+    # All gloss: the glint and the mirrored even sky at the half vector; the even sky alone facing the
+    # camera (cos^60 30° ≈ 2e-4 of the peak lobe is left there, half a per cent of the sky).
+    all_gloss = radiance(1.0)
+    np.testing.assert_allclose(all_gloss[0], glint + even_sky, rtol=2e-3)
+    np.testing.assert_allclose(all_gloss[1], even_sky, rtol=1e-2)
+
+
 def test_daylight_in_the_visible_band_reflects_with_the_visible_albedo_and_the_dots_do_not():
     points, normals = wall(0.5)
     shadow, sk = open_shadow_map(0.5)

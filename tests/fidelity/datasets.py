@@ -9,8 +9,9 @@ real sensors' 640x480 clouds hold 307,200 points and it gives "~300k"), the mean
 depth, the depth range (1st and 99th percentiles and the largest, metres along the optical axis),
 the share of the cloud's pixels and of its points with depth that are strawberry (ripe and unripe,
 as the paper annotated "the location of strawberry fruits") and ripe, and the ripe berries per cloud
-(instances with at least MIN_PIXELS pixels with depth). The emulated D435 runs at 640x480, the
-paper's stereo cloud size, on its depth imager's grid and aligned to its 640x480 colour camera
+(instances with at least MIN_PIXELS pixels with depth; the paper counts "instances of ripe
+strawberries"). The emulated D435 runs at 640x480, the paper's stereo cloud size, on its depth
+imager's grid and aligned to its 640x480 colour camera
 (realsense-ros's aligned_depth_to_color). Run on demand; not part of the test suite.
 """
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors.frame import RIPE, UNRIPE
+from sensors.frame import RIPE, UNRIPE, RGBDFrame
 from sensors.registry import open_camera
 from tests.fidelity import farm_frames
 
@@ -47,7 +48,7 @@ class Cloud:
     ripe_berries: int
 
 
-def cloud_figures(frame) -> Cloud:
+def cloud_figures(frame: RGBDFrame) -> Cloud:
     """The Table-1 figures of one emulated frame (its truth labels stand for the annotation)."""
     z = frame.depth_m()
     valid = z > 0

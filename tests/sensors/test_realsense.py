@@ -206,16 +206,16 @@ def test_post_processing_filters(recording):
 
 
 def test_depth_aligned_to_colour_lands_where_the_extrinsics_take_it(recording):
-    check_camera(open_camera(f"d435://?file={recording}&align=color&ir=1"), frames=2)
+    check_camera(open_camera(f"d435://?file={recording}&align=color"), frames=2)
     with open_camera(f"d435://?file={recording}") as cam:
         unaligned = {f.frame_number: f for f in (cam.capture() for _ in range(5))}
-    with open_camera(f"d435://?file={recording}&align=color&ir=1") as cam:
+    with open_camera(f"d435://?file={recording}&align=color") as cam:
         aligned = cam.capture()
         while aligned.frame_number not in unaligned:     # a playback may start a frame later
             aligned = cam.capture()
     raw = unaligned[aligned.frame_number]
     assert aligned.depth.shape == aligned.color.shape[:2] and aligned.depth_intrinsics == aligned.color_intrinsics
-    assert np.allclose(aligned.depth_to_color.rotation, np.eye(3)) and np.allclose(aligned.depth_to_color.translation, 0)
+    assert np.allclose(aligned.depth_to_color.matrix, np.eye(4))
     assert aligned.ir is None                                    # the IR stays on the depth imager's grid
     # Each depth pixel taken to the colour camera (the recording's rotated, shifted extrinsics and its
     # inverse Brown-Conrady lens) finds its own depth there, as librealsense's rs.align writes it.
@@ -228,16 +228,20 @@ def test_depth_aligned_to_colour_lands_where_the_extrinsics_take_it(recording):
     assert inside.sum() > 0.3 * ok.size and (np.abs(landed - own) <= 2).mean() > 0.95
     with pytest.raises(ValueError, match="align"):
         open_camera(f"d435://?file={recording}&align=color&color=off")
-    with pytest.raises(ValueError, match="align"):
-        open_camera(f"d435://?file={recording}&align=infrared")
+    for bad in ("align=infrared", "align=color&ir=1"):
+        with pytest.raises(ValueError, match="align"):
+            open_camera(f"d435://?file={recording}&{bad}")
 
 
 def test_numpy_depth_aligned_by_librealsense_moves_by_the_parallax_between_the_cameras():
     from sensors import Extrinsics
+    from sensors.realsense import extrinsics_from
     from sensors.realsense_align import ColorAlignment
-    depth_k, color_k = Intrinsics(848, 480, 427.0, 427.0, 423.5, 239.5), Intrinsics(640, 480, 615.5, 615.5, 319.5, 239.5)
-    align = ColorAlignment(depth_k, color_k, Extrinsics(np.eye(3), np.array([0.015, 0.0, 0.0])), 0.001)
-    try:
+    from sensors.realsense_sdk import rs_extrinsics
+    depth_k = Intrinsics(848, 480, 427.0, 427.0, 423.5, 239.5)
+    color_k = Intrinsics(640, 480, 615.5, 615.5, 319.5, 239.5)
+    shifted = Extrinsics(np.eye(3), np.array([0.015, 0.0, 0.0]))
+    with ColorAlignment(depth_k, color_k, shifted, 0.001) as align:
         for n in range(3):                                      # every call gives its own frame's depth
             depth = np.full((480, 848), 600 + n, np.uint16)
             depth[200:280, 400:450] = 400                       # a box 0.4 m away, depth columns 400..449
@@ -245,10 +249,20 @@ def test_numpy_depth_aligned_by_librealsense_moves_by_the_parallax_between_the_c
             assert out.shape == (480, 640) and out.max() == 600 + n
             # Its left edge: x = (400 − 0.5 − 423.5)·0.4/427 m, +15 mm in the colour frame, projected.
             edge = 615.5 * ((400 - 0.5 - 423.5) * 0.4 / 427.0 + 0.015) / 0.4 + 319.5
-            columns = np.flatnonzero((out[240] == 400))
-            assert abs(columns[0] - edge) <= 1.0
-    finally:
-        align.close()
+            assert abs(np.flatnonzero(out[240] == 400)[0] - edge) <= 1.0
+        with pytest.raises(ValueError, match="shape"):
+            align(depth[:, :640], np.zeros((480, 640, 3), np.uint8))
+    # Turned cameras: the rotation reaches librealsense the right way round (column-major).
+    turned = Extrinsics(ROTATION, TRANSLATION)
+    assert np.allclose(extrinsics_from(rs_extrinsics(rs, turned)).rotation, ROTATION, atol=1e-6)
+    rows = np.broadcast_to((500 + np.arange(480) // 2).astype(np.uint16)[:, None], (480, 848))   # a tilted floor
+    with ColorAlignment(depth_k, color_k, turned, 0.001) as align:
+        out = align(rows, np.zeros((480, 640, 3), np.uint8))
+    points = depth_k.rays().reshape(-1, 3) * (rows.reshape(-1, 1) * 0.001)
+    uv = np.round(color_k.project(turned.apply(points))).astype(int)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < 640) & (uv[:, 1] >= 0) & (uv[:, 1] < 480)
+    landed = out[uv[inside, 1], uv[inside, 0]].astype(int)
+    assert (np.abs(landed - rows.reshape(-1)[inside]) <= 1).mean() > 0.9
 
 
 def test_a_short_timeout_is_camera_timeout_or_a_frame(recording):
