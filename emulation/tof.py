@@ -87,14 +87,14 @@ class ToFParams:
     saturation_invalid: a pixel whose well overflowed has clipped correlation samples and no
       trustworthy phase; the SDK reports it as no measurement (0xFFFF, which the driver maps to 0).
       False keeps the phase such a pixel measured (a device that does not flag saturation).
-    ambient_full_sun: e- of sunlight in the illuminator's band from a white matte surface facing the sun in
-      full sun (sun=1), near-mode integration. An assumption: the active return of a white target at
-      about 1.1 m, so that full sun makes outdoor ToF visibly noisier, fills wells sooner and drops
-      distant dark surfaces, as the paper found in the field. A surface facing elsewhere gets less
-      (emulation.sun.daylight: the matte share of fruit facing the camera about 0.6 of it in full sun, the sky's 0.18
-      facing away); on the default overcast day, almost all sky, every facing gets nearly all of it.
-      The gloss share mirrors the sky instead, and glints where it mirrors the sun into the lens
-      (reflected_daylight).
+    ambient_full_sun: e- of sunlight in the illuminator's band from a white matte surface facing the
+      sun in full sun (sun=1), near-mode integration. An assumption: the active return of a white
+      target at about 1.1 m, so that full sun makes outdoor ToF visibly noisier, fills wells sooner and
+      drops distant dark surfaces, as the paper found in the field. A surface facing elsewhere gets less
+      (emulation.sun.daylight: the matte share of fruit facing the camera about 0.6 of it in full sun,
+      the sky's 0.18 facing away); on the default overcast day, almost all sky, every facing gets nearly
+      all of it. The gloss share mirrors the sky instead, and glints where it mirrors the sun into the
+      lens (reflected_daylight).
     demodulation_contrast: fraction of the signal that is modulated (typical CW-ToF pixels: 0.4-0.6).
     read_noise: e- rms of the readout, added to the shot noise (typical CMOS ToF pixels: tens of e-).
     footprint: samples per pixel side over which a pixel's returns are summed as phasors (Keller & Kolb
